@@ -1,0 +1,142 @@
+"""Impulses and orbits around the atmospheric pass (report sections 1 and 3).
+
+All functions take the gravitational parameter ``mu`` in km^3/s^2 and radii in km, speeds in km/s
+and angles in rad.  The functions at the bottom take a :class:`~aeroassist.problem.TransferProblem`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+
+def circular_speed(mu: float, r: float) -> float:
+    """Speed on a circular orbit of radius r, km/s."""
+    return math.sqrt(mu / r)
+
+
+def entry_state_from_orbit(mu: float, r1: float, r_perigee: float, r_entry: float):
+    """Speed and flight-path angle where the de-orbit ellipse crosses ``r_entry``.
+
+    The ellipse has its apogee at the initial circular radius ``r1`` (a tangential retro impulse
+    there) and its perigee at ``r_perigee`` < ``r_entry``.  Returns ``(V, gamma)`` with gamma < 0.
+    """
+    if not r_perigee < r_entry <= r1:
+        raise ValueError(
+            f"orbits: need perigee radius {r_perigee:g} < entry radius {r_entry:g} <= initial "
+            f"radius {r1:g} km"
+        )
+    a = 0.5 * (r1 + r_perigee)
+    V = math.sqrt(mu * (2.0 / r_entry - 1.0 / a))
+    h = math.sqrt(2.0 * mu * r1 * r_perigee / (r1 + r_perigee))
+    gamma = -math.acos(min(1.0, h / (r_entry * V)))
+    return V, gamma
+
+
+def deorbit_impulse(mu: float, r1: float, r_perigee: float) -> float:
+    """ΔV1: the tangential retro impulse at r1 that lowers the perigee to r_perigee, km/s."""
+    v_apo = math.sqrt(2.0 * mu * r_perigee / (r1 * (r1 + r_perigee)))
+    return circular_speed(mu, r1) - v_apo
+
+
+def _conic(mu: float, r: float, V: float, gamma: float):
+    energy = 0.5 * V * V - mu / r
+    if energy >= 0.0:
+        raise ValueError(f"state (r={r:g} km, V={V:g} km/s) is not on a bound orbit")
+    a = -mu / (2.0 * energy)
+    h = r * V * math.cos(gamma)
+    ecc = math.sqrt(max(0.0, 1.0 + 2.0 * energy * h * h / (mu * mu)))
+    return a, h, ecc
+
+
+def apoapsis_radius(mu: float, r: float, V: float, gamma: float) -> float:
+    """Apogee radius of the orbit through (r, V, gamma), km."""
+    a, _, ecc = _conic(mu, r, V, gamma)
+    return a * (1.0 + ecc)
+
+
+def circularization_impulse(mu: float, r: float, V: float, gamma: float) -> float:
+    """ΔV2: the tangential impulse at apogee that circularises the exit orbit, km/s."""
+    r2 = apoapsis_radius(mu, r, V, gamma)
+    _, h, _ = _conic(mu, r, V, gamma)
+    return circular_speed(mu, r2) - h / r2
+
+
+def hohmann_delta_v(mu: float, r1: float, r2: float) -> float:
+    """Total ΔV of the all-propulsive Hohmann transfer between circular orbits r1 and r2, km/s."""
+    a = 0.5 * (r1 + r2)
+    v1, v2 = circular_speed(mu, r1), circular_speed(mu, r2)
+    return abs(math.sqrt(mu * (2.0 / r1 - 1.0 / a)) - v1) + abs(v2 - math.sqrt(mu * (2.0 / r2 - 1.0 / a)))
+
+
+@dataclass(frozen=True, slots=True)
+class ImpulseBudget:
+    """The impulses of the aeroassisted transfer and of the all-propulsive alternative (km/s, km)."""
+
+    initial_radius_km: float
+    perigee_radius_km: float
+    entry_speed_km_s: float
+    entry_gamma_rad: float
+    exit_speed_km_s: float
+    exit_gamma_rad: float
+    final_apogee_radius_km: float
+    final_altitude_km: float
+    delta_v1_km_s: float
+    delta_v2_km_s: float
+    aeroassisted_total_km_s: float
+    hohmann_total_km_s: float
+
+    @property
+    def saving_km_s(self) -> float:
+        return self.hohmann_total_km_s - self.aeroassisted_total_km_s
+
+    def as_dict(self) -> dict[str, float]:
+        d = asdict(self)
+        d["saving_km_s"] = self.saving_km_s
+        return d
+
+
+def final_orbit_altitude(problem, V: float | None = None, gamma: float | None = None) -> float:
+    """Altitude of the apogee of the orbit an exit state implies, km (problem's exit by default)."""
+    V = problem.exit.speed_km_s if V is None else V
+    gamma = problem.exit.gamma_rad if gamma is None else gamma
+    r2 = apoapsis_radius(problem.earth.mu_km3_s2, problem.top_radius_km, V, gamma)
+    return r2 - problem.earth.radius_km
+
+
+def exit_delta_v2(problem, V: float | None = None, gamma: float | None = None) -> float:
+    """ΔV2 for an exit state (the problem's exit by default), km/s."""
+    V = problem.exit.speed_km_s if V is None else V
+    gamma = problem.exit.gamma_rad if gamma is None else gamma
+    return circularization_impulse(problem.earth.mu_km3_s2, problem.top_radius_km, V, gamma)
+
+
+def impulse_budget(problem, V_exit: float | None = None, gamma_exit: float | None = None):
+    """The ΔV budget of the problem's transfer (or of another exit state).
+
+    ΔV1 de-orbits from the initial circular orbit to the perigee of ``problem.orbits``; ΔV2
+    circularises at the exit ellipse's apogee; the Hohmann total goes between the same two
+    circular orbits without the atmosphere.
+    """
+    mu, rE = problem.earth.mu_km3_s2, problem.earth.radius_km
+    r1 = rE + problem.orbits.initial_altitude_km
+    rp = problem.orbits.perigee_radius_km
+    V = problem.exit.speed_km_s if V_exit is None else V_exit
+    g = problem.exit.gamma_rad if gamma_exit is None else gamma_exit
+    r2 = apoapsis_radius(mu, problem.top_radius_km, V, g)
+    dv1 = deorbit_impulse(mu, r1, rp)
+    dv2 = circularization_impulse(mu, problem.top_radius_km, V, g)
+    return ImpulseBudget(
+        initial_radius_km=r1,
+        perigee_radius_km=rp,
+        entry_speed_km_s=problem.entry.speed_km_s,
+        entry_gamma_rad=problem.entry.gamma_rad,
+        exit_speed_km_s=V,
+        exit_gamma_rad=g,
+        final_apogee_radius_km=r2,
+        final_altitude_km=r2 - rE,
+        delta_v1_km_s=dv1,
+        delta_v2_km_s=dv2,
+        aeroassisted_total_km_s=dv1 + dv2,
+        hohmann_total_km_s=hohmann_delta_v(mu, r1, r2),
+    )
