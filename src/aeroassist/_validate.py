@@ -1,4 +1,4 @@
-"""Validation helpers: every bad value raises a ValueError naming the field and its allowed range."""
+"""Validation helpers: a bad value raises a ValueError naming the field and its allowed range."""
 
 from __future__ import annotations
 

@@ -66,12 +66,14 @@ def hohmann_delta_v(mu: float, r1: float, r2: float) -> float:
     """Total ΔV of the all-propulsive Hohmann transfer between circular orbits r1 and r2, km/s."""
     a = 0.5 * (r1 + r2)
     v1, v2 = circular_speed(mu, r1), circular_speed(mu, r2)
-    return abs(math.sqrt(mu * (2.0 / r1 - 1.0 / a)) - v1) + abs(v2 - math.sqrt(mu * (2.0 / r2 - 1.0 / a)))
+    v_depart = math.sqrt(mu * (2.0 / r1 - 1.0 / a))
+    v_arrive = math.sqrt(mu * (2.0 / r2 - 1.0 / a))
+    return abs(v_depart - v1) + abs(v2 - v_arrive)
 
 
 @dataclass(frozen=True, slots=True)
 class ImpulseBudget:
-    """The impulses of the aeroassisted transfer and of the all-propulsive alternative (km/s, km)."""
+    """The impulses of the aeroassisted transfer and of the all-propulsive one (km/s, km)."""
 
     initial_radius_km: float
     perigee_radius_km: float

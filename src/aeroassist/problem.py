@@ -119,9 +119,9 @@ class Orbits:
 class TransferProblem:
     """The optimal control problem of the atmospheric pass (report section 3).
 
-    Minimise ``J = int_{e1}^{e2} (c1bar V^3/C_D + c2bar/V) de`` subject to the energy-domain dynamics
-    (20)-(21), ``V(e1), gamma(e1)`` at entry (27), ``V(e2), gamma(e2)`` at exit (28), the control
-    ``C_L`` within the vehicle's bounds (if any) and the optional path limits.
+    Minimise ``J = int_{e1}^{e2} (c1bar V^3/C_D + c2bar/V) de`` subject to the energy-domain
+    dynamics (20)-(21), ``V(e1), gamma(e1)`` at entry (27), ``V(e2), gamma(e2)`` at exit (28), the
+    control ``C_L`` within the vehicle's bounds (if any) and the optional path limits.
 
     Both boundary states are at the top of the atmosphere, ``r_a = r_E + top_altitude_km``.
     """
@@ -177,8 +177,8 @@ class TransferProblem:
         if self.e2 <= self.e1:
             raise ValueError(
                 f"exit.speed_km_s = {self.exit.speed_km_s:g} km/s: the exit state has no energy "
-                f"left to dissipate (e2 = {self.e2:.6g} <= e1 = {self.e1:.6g} km^2/s^2); it must be "
-                f"below the entry speed {self.entry.speed_km_s:g} km/s"
+                f"left to dissipate (e2 = {self.e2:.6g} <= e1 = {self.e1:.6g} km^2/s^2); it must "
+                f"be below the entry speed {self.entry.speed_km_s:g} km/s"
             )
         # The exit ellipse must come back above the atmosphere, or there is no final orbit.
         from .orbits import apoapsis_radius

@@ -153,10 +153,11 @@ class TabulatedAtmosphere(Atmosphere):
         h = np.asarray(self.altitudes_km, dtype=float)
         rho = np.asarray(self.densities_kg_km3, dtype=float)
         if h.ndim != 1 or h.shape != rho.shape or h.size < 4:
-            raise ValueError("atmosphere table: altitudes_km and densities_kg_km3 must be 1-D arrays"
-                             " of the same length >= 4")
+            raise ValueError("atmosphere table: altitudes_km and densities_kg_km3 must be 1-D "
+                             "arrays of the same length >= 4")
         if not np.all(np.isfinite(h)) or not np.all(np.diff(h) > 0):
-            raise ValueError("atmosphere table: altitudes_km must be finite and strictly increasing")
+            raise ValueError("atmosphere table: altitudes_km must be finite and strictly "
+                             "increasing")
         if not np.all(np.isfinite(rho)) or not np.all(rho > 0):
             raise ValueError("atmosphere table: densities_kg_km3 must be finite and > 0")
         _check_top(self.top_altitude_km)
