@@ -190,10 +190,18 @@ class TransferProblem:
                 f"apogee radius {r2:.6g} km inside the atmosphere (top radius {r_a:g} km): no "
                 f"final orbit; raise exit.speed_km_s or exit.gamma_rad"
             )
-        if self.orbits.perigee_radius_km >= rE + self.orbits.initial_altitude_km:
+        # The de-orbit ellipse starts above the atmosphere and dips into it (section 3): the
+        # initial orbit is above the top, the perigee between the surface and the top.
+        if self.orbits.initial_altitude_km <= top:
             raise ValueError(
-                f"orbits.perigee_radius_km = {self.orbits.perigee_radius_km:g} km: must be below "
-                f"the initial orbit radius {rE + self.orbits.initial_altitude_km:g} km"
+                f"orbits.initial_altitude_km = {self.orbits.initial_altitude_km:g} km: must be "
+                f"above the top of the atmosphere ({top:g} km)"
+            )
+        rp = self.orbits.perigee_radius_km
+        if not rE < rp < r_a:
+            raise ValueError(
+                f"orbits.perigee_radius_km = {rp:g} km: must be in ({rE:g}, {r_a:g}) km, between "
+                f"the Earth's surface and the top of the atmosphere (else there is no pass)"
             )
 
     # -- alternate constructors ------------------------------------------------------------------
