@@ -166,6 +166,15 @@ def test_usage_errors(capsys, argv, needles):
     assert_user_error(*run(capsys, *argv), *needles)
 
 
+def test_simulate_respects_the_vehicle_bounds(capsys, tmp_path):
+    path = tmp_path / "bounded.toml"
+    path.write_text("[vehicle]\nC_L_min = -0.5\nC_L_max = 1.0\n")
+    assert_user_error(*run(capsys, "simulate", "--config", str(path), "--cl", "1.5"),
+                      "--cl 1.5: outside the vehicle's bounds [C_L_min, C_L_max] = [-0.5, 1]")
+    code, out, _ = run(capsys, "simulate", "--config", str(path), "--cl", "1.0", "--json")
+    assert code == 0 and json.loads(out)["status"] == "exit"
+
+
 @pytest.mark.parametrize(("text", "needles"), [
     ("[vehicle]\nK = -1\n", ("bad.toml: [vehicle] K = -1: must be in (0, 100]",)),
     ("[vehicle\n", ("bad.toml: not valid TOML",)),

@@ -292,7 +292,8 @@ register(Command(
 def _simulate_arguments(parser: argparse.ArgumentParser) -> None:
     add_config_option(parser)
     parser.add_argument("--cl", metavar="VALUE", type=finite_float, required=True,
-                        help="the constant lift coefficient C_L")
+                        help="the constant lift coefficient C_L (within the vehicle's bounds "
+                             "when the configuration sets C_L_min, C_L_max)")
     parser.add_argument("--model", choices=("planar", "full"), default="planar",
                         help="planar equations (7)-(9) (default), or the full (1)-(6) over the "
                              "rotating Earth from zero latitude, longitude and heading")
@@ -317,6 +318,10 @@ def _simulate(args: argparse.Namespace, out: TextIO) -> int:
     from .orbits import apoapsis_radius, circularization_impulse
 
     problem = problem_from_args(args)
+    bounds = problem.cl_bounds
+    if bounds is not None and not bounds[0] <= args.cl <= bounds[1]:
+        raise UserError(f"--cl {args.cl:g}: outside the vehicle's bounds [C_L_min, C_L_max] = "
+                        f"[{bounds[0]:g}, {bounds[1]:g}] of {config_label(args)}")
     traj = simulate(problem, args.cl, model=args.model, t_max=args.t_max, dense=True)
     # The minimum altitude and the peak heating rate between the integrator's samples, from its
     # dense output (the samples are up to max_step apart).
