@@ -398,6 +398,164 @@ register(Command(
 ))
 
 
+
+# -- aeroassist solve --------------------------------------------------------------------------
+SOLVE_METHODS = ("collocation", "shooting", "multiple-shooting", "direct")
+
+
+def _solve_arguments(parser: argparse.ArgumentParser) -> None:
+    add_config_option(parser)
+    parser.add_argument("--c2", metavar="X", type=finite_float, default=None,
+                        help="the drag weight c2bar of the cost (32) (default: the config's)")
+    parser.add_argument("--cl-min", metavar="X", type=finite_float, default=None,
+                        help="lower bound on C_L (default: the config's, or unbounded)")
+    parser.add_argument("--cl-max", metavar="X", type=finite_float, default=None,
+                        help="upper bound on C_L (default: the config's, or unbounded)")
+    parser.add_argument("--method", choices=SOLVE_METHODS, default="collocation",
+                        help="indirect: collocation (default), shooting, multiple-shooting; or "
+                             "direct (collocation NLP with IPOPT)")
+    parser.add_argument("--nodes", metavar="N", type=int, default=16,
+                        help="multiple-shooting intervals (default 16)")
+    parser.add_argument("--out", metavar="DIR", default="aeroassist-solve",
+                        help="folder for solution.json (default ./aeroassist-solve)")
+    add_json_option(parser)
+    _direct_cli_arguments(parser)
+
+
+def _direct_cli_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the direct method (path limits); see aeroassist.solvers.direct."""
+    parser.add_argument("--qdot-max", metavar="X", type=positive_float, default=None,
+                        help="heating-rate limit, W/cm^2 (direct method)")
+    parser.add_argument("--load-max", metavar="X", type=positive_float, default=None,
+                        help="load-factor limit sqrt(L^2+D^2)/(m g0), g (direct method)")
+    parser.add_argument("--minimize-peak-qdot", action="store_true",
+                        help="find the lowest peak heating rate of any admissible pass "
+                             "(direct method)")
+
+
+def problem_for_solve(args: argparse.Namespace) -> TransferProblem:
+    """The problem of ``aeroassist solve``: the config with --c2, --cl-min/max, limits applied."""
+    import dataclasses
+
+    problem = problem_from_args(args)
+    if args.c2 is not None:
+        problem = problem.with_weights(c2bar=args.c2)
+    if args.cl_min is not None or args.cl_max is not None:
+        lo = args.cl_min if args.cl_min is not None else problem.vehicle.C_L_min
+        hi = args.cl_max if args.cl_max is not None else problem.vehicle.C_L_max
+        problem = problem.with_cl_bounds(lo, hi)
+    if getattr(args, "qdot_max", None) is not None or getattr(args, "load_max", None) is not None:
+        limits = dataclasses.replace(
+            problem.limits,
+            qdot_max_w_cm2=args.qdot_max if args.qdot_max is not None
+            else problem.limits.qdot_max_w_cm2,
+            load_max_g=args.load_max if args.load_max is not None else problem.limits.load_max_g,
+        )
+        problem = problem.replace(limits=limits)
+    return problem
+
+
+def solution_table(solution, title: str) -> Table:
+    """The summary table of a Solution (used by solve and study)."""
+    s = solution.summary()
+    v = solution.verification
+    t = Table()
+    t.section(title)
+    t.row("status", "converged" if solution.success else "FAILED", solution.message)
+    t.row("J, cost (32)", _f(s["cost"], 8))
+    t.row("flight time", _f(s["flight_time_s"], 2), "s")
+    t.row("minimum altitude", _f(s["min_altitude_km"], 3), "km")
+    t.row("peak heating rate", _f(s["peak_qdot_w_cm2"], 2), "W/cm^2")
+    t.row("peak load factor", _f(s["peak_load_g"], 3), "g")
+    t.row("maximum flight-path angle", _f(s["max_gamma_deg"], 4), "deg")
+    t.row("C_L at entry", _f(s["C_L_entry"], 5))
+    t.row("C_L at exit", _f(s["C_L_exit"], 5))
+    t.row("exit speed", _f(s["exit_V"], 8), "km/s")
+    t.row("exit flight-path angle", _f(s["exit_gamma"], 8), "rad")
+    t.row("dV2 to circularise", _f(s["delta_v2_km_s"], 6), "km/s")
+    t.row("iterations", str(s["iterations"]))
+    t.row("function evaluations", str(s["function_evaluations"]))
+    t.row("solve time", _f(s["solve_time_s"], 3), "s")
+    for k, val in solution.residuals.items():
+        t.row(f"residual {k}", f"{val:.3g}")
+    if v:
+        t.section("Verification (time-domain re-integration with C_L(e), and dH/de)")
+        for k, unit in (("exit_V_error", "km/s"), ("exit_gamma_error", "rad"),
+                        ("exit_radius_error_km", "km"), ("dH_de_error", "relative")):
+            if k in v:
+                t.row(k, f"{v[k]:.3g}", unit)
+    for c in solution.extra.get("constraints", []) or []:
+        t.section("Path constraints") if c is solution.extra["constraints"][0] else None
+        ranges = ", ".join(f"[{a:.4f}, {b:.4f}]" for a, b in c.get("active_e_ranges", []))
+        t.row(f"{c['name']} <= {c['limit']:g} {c.get('unit', '')}",
+              f"max {c.get('max_value', float('nan')):.4g}", f"active on e in {ranges or 'none'}")
+    return t
+
+
+def _solve(args: argparse.Namespace, out: TextIO) -> int:
+    import pathlib
+
+    from .solvers import solve
+
+    problem = problem_for_solve(args)
+    if args.nodes < 1:
+        raise UserError(f"--nodes {args.nodes}: must be >= 1")
+    direct_only = args.qdot_max is not None or args.load_max is not None or args.minimize_peak_qdot
+    if direct_only and args.method != "direct":
+        raise UserError("--qdot-max, --load-max and --minimize-peak-qdot need --method direct")
+    if args.method == "direct":
+        from .solvers.direct import solve_direct
+
+        solution = solve_direct(problem, minimize_peak_qdot=args.minimize_peak_qdot, throw=False)
+    else:
+        solution = solve(problem, method=args.method, nodes=args.nodes, throw=False)
+    folder = pathlib.Path(args.out)
+    folder.mkdir(parents=True, exist_ok=True)
+    data = solution.to_json_dict()
+    if not solution.success:  # never a plausible-looking trajectory from a failed solve
+        for k in ("e", "t", "V", "gamma", "C_L", "p_V", "p_gamma", "altitude_km", "qdot_w_cm2",
+                  "load_g"):
+            data[k] = []
+    path = folder / "solution.json"
+    path.write_text(json.dumps(_jsonable(data), indent=1, allow_nan=False) + "\n")
+    bounds = problem.cl_bounds
+    label = (f"{args.method}, c2bar = {problem.cost.c2bar:g}, C_L "
+             + ("unbounded" if bounds is None else f"in [{bounds[0]:g}, {bounds[1]:g}]"))
+    if args.json:
+        out.write(json.dumps(_jsonable(solution.summary() | {"message": solution.message,
+                                                             "solution_json": str(path)}),
+                             indent=2, allow_nan=False) + "\n")
+    else:
+        out.write(solution_table(solution, f"Optimal pass ({label}; {config_label(args)})")
+                  .render())
+        out.write(f"\nwrote {path}\n")
+    if not solution.success:
+        sys.stderr.write(f"{PROG}: solve failed: {solution.message}\n")
+        return EXIT_FAILURE
+    return EXIT_OK
+
+
+register(Command(
+    name="solve",
+    help="solve the optimal pass (indirect or direct method) and write solution.json",
+    description=(
+        "Solve the optimal control problem of the atmospheric pass (report sections 3-4): "
+        "minimise J = int (c1bar V^3/C_D + c2bar/V) de subject to the energy-domain dynamics "
+        "(20)-(21), the entry and exit states and the C_L bounds. The indirect methods solve "
+        "the necessary conditions (co-states by automatic differentiation, the control law "
+        "minimising the Hamiltonian over the admissible C_L) from an automatic initial guess; "
+        "every solution is verified by re-integrating the time-domain equations (7)-(9) with "
+        "C_L flown as a function of energy. Prints a summary and writes DIR/solution.json "
+        "(km, km/s, s, rad, W/cm^2). Exit status 0 only for a converged, verified solution."
+    ),
+    add_arguments=_solve_arguments,
+    run=_solve,
+    examples=("aeroassist solve",
+              "aeroassist solve --c2 0 --cl-min -1 --cl-max 1 --method multiple-shooting",
+              "aeroassist solve --method direct --qdot-max 80 --out run1"),
+))
+
+
 # -- the parser and main -------------------------------------------------------------------
 _DESCRIPTION = """\
 Optimal guidance of aeroassisted coplanar orbital transfer with the energy model of the report
@@ -470,3 +628,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 if __name__ == "__main__":  # pragma: no cover
     raise SystemExit(main())
+

@@ -162,8 +162,8 @@ class EnergySchedule:
 class TimeTrajectory:
     """A time-domain pass.  Arrays have shape (n,), sampled at ``t``.
 
-    ``status`` is ``"exit"`` (left the atmosphere), ``"impact"`` (reached the surface) or
-    ``"timeout"`` (neither within ``t_max``).
+    ``status`` is ``"exit"`` (left the atmosphere), ``"impact"`` (reached the surface),
+    ``"energy"`` (reached the requested stop energy) or ``"timeout"`` (none within ``t_max``).
     """
 
     t: np.ndarray
@@ -211,6 +211,7 @@ def simulate(
     omega: float | None = None,
     initial_state: np.ndarray | None = None,
     t_max: float = 3000.0,
+    stop_energy: float | None = None,
     rtol: float = 1e-10,
     atol: float = 1e-12,
     max_step: float = 2.0,
@@ -235,6 +236,8 @@ def simulate(
         Planar ``(r, V, gamma)`` (or full 6-vector) to start from instead of the entry state.
     t_max : float
         Time limit, s.
+    stop_energy : float, optional
+        Also stop when the energy variable e reaches this value (status ``"energy"``).
     rtol, atol, max_step : float
         Integrator settings (DOP853).
     dense : bool
@@ -289,14 +292,25 @@ def simulate(
 
     ev_impact.terminal, ev_impact.direction = True, -1.0
 
+    events = [ev_exit, ev_impact]
+    if stop_energy is not None:
+        e_stop = float(stop_energy)
+
+        def ev_energy(t, x):
+            return mu / x[ir] - 0.5 * x[idx[1]] ** 2 - e_stop
+
+        ev_energy.terminal, ev_energy.direction = True, 1.0
+        events.append(ev_energy)
     sol = solve_ivp(rhs, (0.0, t_max), x0, method="DOP853", rtol=rtol, atol=atol,
-                    max_step=max_step, events=(ev_exit, ev_impact), dense_output=dense)
+                    max_step=max_step, events=events, dense_output=dense)
     if sol.status < 0:
         raise RuntimeError(f"time-domain integration failed: {sol.message}")
     if sol.t_events[0].size:
         status = "exit"
     elif sol.t_events[1].size:
         status = "impact"
+    elif len(sol.t_events) > 2 and sol.t_events[2].size:
+        status = "energy"
     else:
         status = "timeout"
     t = sol.t

@@ -31,8 +31,15 @@ _TINY = 1.0e-300
 
 def _backend(*xs):
     if any(isinstance(x, (ca.SX, ca.MX, ca.DM)) for x in xs):
-        return ca.if_else, ca.sqrt, ca.fabs, ca.sign, ca.fmax
-    return np.where, np.sqrt, np.abs, np.sign, np.maximum
+        return ca.if_else, ca.sqrt, ca.fabs, ca.fmax
+    return np.where, np.sqrt, np.abs, np.maximum
+
+
+def _hypot(a, b, where, sqrt, fabs, fmax):
+    """sqrt(a^2 + b^2) without underflow or overflow (a, b may be ~1e-200 or ~1e200)."""
+    m = fmax(fabs(a), fabs(b))
+    m_safe = where(m > 0, m, 1.0)
+    return m * sqrt((a / m_safe) ** 2 + (b / m_safe) ** 2)
 
 
 def unbounded_minimizer(h1, h2, C_D0: float, K: float):
@@ -42,9 +49,9 @@ def unbounded_minimizer(h1, h2, C_D0: float, K: float):
     ``C* = -(h1 + sqrt(h1^2 + (C_D0/K) h2^2)) / h2`` for h1 >= 0 (which grows without bound as
     h2 -> 0: there is then no finite minimiser and the sign of h2 picks the side).
     """
-    where, sqrt, fabs, sign, fmax = _backend(h1, h2)
+    where, sqrt, fabs, fmax = _backend(h1, h2)
     r = C_D0 / K
-    s = sqrt(h1 * h1 + r * h2 * h2)
+    s = _hypot(h1, math.sqrt(r) * h2, where, sqrt, fabs, fmax)
     # h1 < 0: s - h1 >= |h1| > 0.  h1 >= 0: guard h2 = 0 with a signed tiny divisor.
     neg = -r * h2 / where(h1 < 0, s - h1, 1.0)
     h2_safe = where(h2 < 0, -1.0, 1.0) * fmax(fabs(h2), _TINY)

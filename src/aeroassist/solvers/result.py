@@ -205,8 +205,11 @@ class Solution:
         out["iterations"] = int(self.nit)
         out["function_evaluations"] = int(self.nfev)
         out["residuals"] = {k: _num(v) for k, v in self.residuals.items()}
-        out["verification"] = {k: (_num(v) if isinstance(v, (int, float, np.floating)) else v)
-                               for k, v in self.verification.items()}
+        out["verification"] = {
+            k: (bool(v) if isinstance(v, (bool, np.bool_))
+                else _num(v) if isinstance(v, (int, float, np.floating)) else v)
+            for k, v in self.verification.items()
+        }
         if "constraints" in self.extra:
             out["constraints"] = self.extra["constraints"]
         return out

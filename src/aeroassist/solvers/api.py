@@ -1,0 +1,127 @@
+"""``solve(problem)``: the one entry point of the indirect method."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+from .collocation import solve_collocation
+from .multiple_shooting import solve_multiple_shooting
+from .result import Solution, Status, message_for
+from .shooting import solve_shooting
+
+METHODS = ("shooting", "multiple-shooting", "collocation")
+
+
+def solve(
+    problem,
+    *,
+    method: str = "collocation",
+    guess=None,
+    tol: float | None = None,
+    nodes: int = 16,
+    verify: bool = True,
+    throw: bool = True,
+    **options,
+) -> Solution:
+    """Solve the optimal pass of ``problem`` from the necessary conditions (report section 4).
+
+    Parameters
+    ----------
+    problem : TransferProblem
+    method : {"collocation", "shooting", "multiple-shooting"}
+        The indirect method.
+    guess : Solution or trajectory or co-states, optional
+        A starting point.  Without one, :func:`automatic_guess` finds it: a structured search on
+        the initial co-states, and, failing that, continuation from a related problem that the
+        search can solve (the same problem without control bounds, then the report's case).
+    tol : float, optional
+        The method's tolerance (defaults: 1e-7 collocation residual, 1e-9 scaled shooting miss,
+        1e-10 multiple-shooting residual).
+    nodes : int
+        Multiple-shooting intervals.
+    verify : bool
+        Re-integrate in the time domain and check dH/de (a Solution is successful only if these
+        pass).
+    throw : bool
+        Raise :class:`~aeroassist.solvers.result.SolveError` when the solve fails (default), or
+        return the failed Solution with its diagnostics.
+
+    Returns
+    -------
+    Solution
+    """
+    if method not in METHODS:
+        raise ValueError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
+    started = time.perf_counter()
+    auto = guess is None
+    if auto:
+        guess = automatic_guess(problem, method=method)
+        if isinstance(guess, Solution):  # continuation produced the target's solution already
+            if guess.method == method or not guess.success:
+                guess = dataclasses.replace(guess, solve_time_s=time.perf_counter() - started)
+                return guess.raise_for_status() if throw else guess
+    kw = dict(verify=verify, throw=False, **options)
+    if tol is not None:
+        kw["tol"] = tol
+    if method == "collocation":
+        sol = solve_collocation(problem, guess, **kw)
+    elif method == "shooting":
+        sol = solve_shooting(problem, guess, **kw)
+    else:
+        sol = solve_multiple_shooting(problem, guess, nodes=nodes, **kw)
+    if auto:  # the reported solve time includes finding the initial guess
+        sol = dataclasses.replace(sol, solve_time_s=time.perf_counter() - started,
+                                  extra={**sol.extra, "automatic_guess": True})
+    return sol.raise_for_status() if throw else sol
+
+
+def automatic_guess(problem, *, method: str = "collocation"):
+    """A starting point for ``problem`` that needs nothing from the user.
+
+    Returns a trajectory guess (for the solvers) or, when continuation was needed, the continued
+    Solution of ``problem`` itself.  Raises :class:`SolveError` with NO_INITIAL_GUESS if nothing
+    works.
+    """
+    from ..problem import TransferProblem
+    from .continuation import continue_to
+    from .initial_guess import search
+
+    found = search(problem)
+    if found:
+        return found[0]
+    bases = []
+    if problem.cl_bounds is not None:
+        bases.append(problem.with_cl_bounds(None, None))
+    report = TransferProblem.report_case(problem.cost.c2bar, c1=problem.cost.c1bar)
+    if report != problem:
+        bases.append(report)
+    for base in bases:
+        g = search(base)
+        if not g:
+            continue
+        base_sol = solve_collocation(base, g[0], throw=False, verify=False)
+        if base_sol.status not in (Status.SUCCESS,):
+            continue
+        sol = continue_to(base_sol, problem, method=method, throw=False)
+        if sol.status != Status.CONTINUATION_FAILED:
+            return sol
+    from .result import SolveError
+
+    raise SolveError(_no_guess(problem, method))
+
+
+def _no_guess(problem, method):
+    import numpy as np
+
+    nan2 = np.full(2, np.nan)
+    return Solution(
+        success=False, status=Status.NO_INITIAL_GUESS,
+        message=message_for(Status.NO_INITIAL_GUESS,
+                            "the co-state search and continuation from related problems failed"),
+        method=method, nit=0, nfev=0, residuals={}, cost=float("nan"),
+        trajectory={k: nan2 for k in ("e", "t", "V", "gamma", "C_L", "p_V", "p_gamma",
+                                      "altitude_km", "qdot_w_cm2", "load_g",
+                                      "dynamic_pressure_kpa")},
+        verification={}, problem=problem,
+    )

@@ -1,0 +1,166 @@
+"""Collocation on the necessary conditions (scipy's ``solve_bvp``, 4th-order Lobatto IIIA).
+
+The scaled TPBVP (see :mod:`._core`) is solved with the cost J and the time t carried as two extra
+states (``J' = L``, ``t' = dt/de``, both zero at e1), so J has the accuracy of the collocation.
+The Jacobian of the right-hand side is exact (CasADi AD of the one model); ``solve_bvp`` adapts
+the mesh until the relative collocation residual is below ``tol``.  Collocation converges from
+cruder guesses than shooting, which makes it the method of choice for cold starts and
+continuation.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_bvp
+
+from ._core import clustered_grid, default_scales, scaled_system
+from .result import Solution, Status
+from .verification import assemble
+
+
+@dataclass(frozen=True, slots=True)
+class Collocation:
+    """Collocation strategy: ``Collocation(tol=1e-7, max_nodes=50000)``."""
+
+    tol: float = 1e-7
+    max_nodes: int = 50000
+    grid: int = 4001
+
+    name = "collocation"
+
+
+def _guess_arrays(guess, problem, n_mesh: int):
+    """Mesh (s) and scaled-unscaled Z on it from a Solution or an object with ``e``, ``Z``."""
+    if isinstance(guess, Solution):
+        ct = guess.extra.get("costate_of_e")
+        e_g = guess.trajectory["e"]
+        Z_fn = ct if ct is not None else None
+        Zg = np.vstack([guess.trajectory[k] for k in ("V", "gamma", "p_V", "p_gamma")])
+    else:
+        e_g = np.asarray(guess.e, float)
+        Zg = np.asarray(guess.Z, float)
+        Z_fn = None
+    # Map the guess onto the problem's energy interval (continuation may have moved e1, e2).
+    s_g = (e_g - e_g[0]) / (e_g[-1] - e_g[0])
+    s = clustered_grid(n_mesh)
+    if Z_fn is not None and np.isclose(e_g[0], problem.e1) and np.isclose(e_g[-1], problem.e2):
+        Z = Z_fn(problem.e1 + (problem.e2 - problem.e1) * s)
+    else:
+        Z = np.vstack([np.interp(s, s_g, row) for row in Zg])
+    return s, Z
+
+
+def solve_collocation(
+    problem,
+    guess,
+    *,
+    tol: float = 1e-7,
+    max_nodes: int = 50000,
+    n_mesh: int = 300,
+    grid: int = 4001,
+    verify: bool = True,
+    throw: bool = True,
+) -> Solution:
+    """Solve the TPBVP by collocation from a guess trajectory.
+
+    Parameters
+    ----------
+    problem : TransferProblem
+    guess : Solution or object with ``e`` (n,) and ``Z`` (4, n)
+        A trajectory (states and co-states) to start from; it is stretched onto [e1, e2].
+    tol : float
+        ``solve_bvp``'s relative residual tolerance.
+    max_nodes : int
+        Mesh node limit.
+    n_mesh : int
+        Size of the initial mesh (clustered at both ends).
+    grid : int
+        Number of output samples.
+    verify, throw : bool
+
+    Returns
+    -------
+    Solution
+    """
+    started = time.perf_counter()
+    s0, Zg = _guess_arrays(guess, problem, n_mesh)
+    D = default_scales(problem, Zg)
+    sys = scaled_system(problem, tuple(D))
+    fq, fj = sys.fq, sys.fj
+    counter = {"nfev": 0}
+
+    def fun(s, y):
+        counter["nfev"] += 1
+        return np.asarray(fq(s[None, :], y[:4]))
+
+    def fun_jac(s, y):
+        m = s.size
+        Jz = np.asarray(fj(s[None, :], y[:4])).reshape(4, m, 4).transpose(0, 2, 1)
+        # d(J', t')/dz by AD is not needed for convergence of z; use finite differences there
+        out = np.zeros((6, 6, m))
+        out[:4, :4, :] = Jz
+        h = 1e-7
+        base = np.asarray(fq(s[None, :], y[:4]))[4:]
+        for j in range(4):
+            yp = y[:4].copy()
+            yp[j] += h
+            out[4:, j, :] = (np.asarray(fq(s[None, :], yp))[4:] - base) / h
+        return out
+
+    ya_t, yb_t = sys.target_start, sys.target_end
+
+    def bc(ya, yb):
+        return np.array([ya[0] - ya_t[0], ya[1] - ya_t[1], yb[0] - yb_t[0], yb[1] - yb_t[1],
+                         ya[4], ya[5]])
+
+    def bc_jac(ya, yb):
+        A = np.zeros((6, 6))
+        B = np.zeros((6, 6))
+        A[0, 0] = A[1, 1] = A[4, 4] = A[5, 5] = 1.0
+        B[2, 0] = B[3, 1] = 1.0
+        return A, B
+
+    Y = np.vstack([Zg / D[:, None], np.zeros((2, s0.size))])
+    q = np.asarray(fq(s0[None, :], Y[:4]))[4:]
+    Y[4:] = np.concatenate([np.zeros((2, 1)), np.cumsum(0.5 * (q[:, 1:] + q[:, :-1]) * np.diff(s0),
+                                                        axis=1)], axis=1)
+    with np.errstate(all="ignore"):
+        try:
+            res = solve_bvp(fun, bc, s0, Y, fun_jac=fun_jac, bc_jac=bc_jac, tol=tol,
+                            max_nodes=max_nodes, bc_tol=tol)
+            failure = None
+        except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
+            res, failure = None, str(exc)
+    if res is None or not np.all(np.isfinite(res.y)):
+        status = Status.INTEGRATION_FAILED
+        detail = failure or "non-finite collocation solution"
+        converged = False
+        s = clustered_grid(2)
+        Zs = np.full((4, 2), np.nan)
+        J = t = np.full(2, np.nan)
+        nit, rms = 0, np.inf
+    else:
+        status = {0: Status.SUCCESS, 1: Status.MESH_LIMIT, 2: Status.SINGULAR_JACOBIAN,
+                  3: Status.INFEASIBLE}.get(res.status, Status.MAX_ITERATIONS)
+        detail = "" if res.status == 0 else res.message
+        if res.status == 3:
+            status, detail = Status.MAX_ITERATIONS, res.message
+        converged = res.status == 0
+        # output on the clustered grid merged with the adapted mesh (dense where the solution is
+        # steep or has kinks at saturation switches)
+        s = np.union1d(clustered_grid(grid), res.x)
+        Ys = res.sol(s)
+        Zs = Ys[:4] * D[:, None]
+        J, t = Ys[4], Ys[5]
+        nit = res.niter
+        rms = float(np.max(res.rms_residuals)) if res.rms_residuals.size else np.inf
+    sol = assemble(
+        problem, method="collocation", e=sys.e_of_s(s), Z=Zs, J=J, t=t, converged=converged,
+        status=status, detail=detail, nit=nit, nfev=counter["nfev"],
+        residuals={"collocation_rms_max": rms}, started=started, verify=verify,
+        extra={"mesh_nodes": 0 if res is None else int(res.x.size)},
+    )
+    return sol.raise_for_status() if throw else sol

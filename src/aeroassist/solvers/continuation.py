@@ -1,0 +1,194 @@
+"""Continuation (homotopy) from a solved problem to a nearby one, with adaptive steps.
+
+``continue_to(solution, target)`` walks ``lambda`` from 0 to 1 through problems that interpolate
+every numeric parameter between the solved problem and the target: the weights c1bar, c2bar; the
+atmosphere (exponential parameters directly, and any two models through a log-density blend);
+C_D0, K, m/S; the control bounds (from bounds wide enough to be inactive on the solved pass to the
+target bounds); the heating constant; and the boundary states.  Each step is warm-started from the
+previous solution; a failed step halves the step size, a good one grows it.  Steps are solved by
+multiple shooting, with collocation as the fallback; the final problem is solved with the
+requested method.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..models.atmosphere import Atmosphere, ExponentialAtmosphere
+from ..problem import BoundaryState, CostWeights, TransferProblem
+from .collocation import solve_collocation
+from .multiple_shooting import solve_multiple_shooting
+from .result import Solution, Status, message_for
+
+
+@dataclass(frozen=True, eq=False)
+class BlendedAtmosphere(Atmosphere):
+    """``log rho = (1 - w) log rho_a + w log rho_b``: a smooth path between two atmospheres."""
+
+    a: Atmosphere
+    b: Atmosphere
+    w: float
+
+    @property
+    def top_altitude_km(self) -> float:  # type: ignore[override]
+        return (1.0 - self.w) * self.a.top_altitude_km + self.w * self.b.top_altitude_km
+
+    @property
+    def name(self) -> str:
+        return f"blend({self.a.name}, {self.b.name}, {self.w:.3g})"
+
+    def density_expr(self, h):
+        return ca.exp((1.0 - self.w) * ca.log(self.a.density_expr(h))
+                      + self.w * ca.log(self.b.density_expr(h)))
+
+
+def _lerp(a: float, b: float, w: float) -> float:
+    return a + w * (b - a)
+
+
+def _atmosphere_at(a: Atmosphere, b: Atmosphere, w: float) -> Atmosphere:
+    if w == 0.0:
+        return a
+    if w == 1.0:
+        return b
+    if isinstance(a, ExponentialAtmosphere) and isinstance(b, ExponentialAtmosphere):
+        return ExponentialAtmosphere(
+            math.exp(_lerp(math.log(a.rho0_kg_km3), math.log(b.rho0_kg_km3), w)),
+            _lerp(a.scale_height_km, b.scale_height_km, w),
+            _lerp(a.top_altitude_km, b.top_altitude_km, w),
+        )
+    return BlendedAtmosphere(a, b, w)
+
+
+def _bounds_path(solution: Solution, target: TransferProblem):
+    """Start and end bounds (a0, b0), (a1, b1); the start bounds are inactive on ``solution``."""
+    tb = target.cl_bounds
+    sb = solution.problem.cl_bounds
+    c_lo = float(np.min(solution.trajectory["C_L"]))
+    c_hi = float(np.max(solution.trajectory["C_L"]))
+    margin = 0.5 + 0.25 * (c_hi - c_lo)
+    if tb is None:
+        return None
+    a1, b1 = tb
+    a0 = sb[0] if sb is not None and math.isfinite(sb[0]) else min(c_lo - margin, a1)
+    b0 = sb[1] if sb is not None and math.isfinite(sb[1]) else max(c_hi + margin, b1)
+    if not math.isfinite(a1):
+        a0 = a1
+    if not math.isfinite(b1):
+        b0 = b1
+    return (a0, b0), (a1, b1)
+
+
+def interpolate_problem(start: TransferProblem, target: TransferProblem, w: float, bounds=None):
+    """The problem at homotopy parameter ``w`` in [0, 1] between ``start`` and ``target``."""
+    if w >= 1.0:
+        return target
+    v0, v1 = start.vehicle, target.vehicle
+    if bounds is None:
+        lo = hi = None
+    else:
+        (a0, b0), (a1, b1) = bounds
+        lo = a1 if math.isinf(a1) else _lerp(a0, a1, w)
+        hi = b1 if math.isinf(b1) else _lerp(b0, b1, w)
+        lo = None if math.isinf(lo) else lo
+        hi = None if math.isinf(hi) else hi
+    vehicle = dataclasses.replace(
+        v1,
+        C_D0=_lerp(v0.C_D0, v1.C_D0, w),
+        K=_lerp(v0.K, v1.K, w),
+        mass_to_area_kg_m2=_lerp(v0.mass_to_area_kg_m2, v1.mass_to_area_kg_m2, w),
+        C_L_min=lo,
+        C_L_max=hi,
+    )
+    heating = target.heating
+    if type(start.heating) is type(target.heating) and hasattr(target.heating, "A"):
+        fields = {f.name: _lerp(getattr(start.heating, f.name), getattr(target.heating, f.name), w)
+                  for f in dataclasses.fields(target.heating)}
+        heating = type(target.heating)(**fields)
+
+    def state(a: BoundaryState, b: BoundaryState) -> BoundaryState:
+        return BoundaryState(_lerp(a.speed_km_s, b.speed_km_s, w),
+                             _lerp(a.gamma_rad, b.gamma_rad, w))
+
+    return dataclasses.replace(
+        target,
+        atmosphere=_atmosphere_at(start.atmosphere, target.atmosphere, w),
+        vehicle=vehicle,
+        heating=heating,
+        entry=state(start.entry, target.entry),
+        exit=state(start.exit, target.exit),
+        cost=CostWeights(_lerp(start.cost.c1bar, target.cost.c1bar, w),
+                         _lerp(start.cost.c2bar, target.cost.c2bar, w)),
+    )
+
+
+def _step(problem, guess, tol):
+    """One continuation step: multiple shooting (fast, exact Jacobian), collocation if it fails."""
+    trial = solve_multiple_shooting(problem, guess, nodes=16, tol=1e-8, verify=False, throw=False)
+    if trial.status != Status.SUCCESS:
+        trial = solve_collocation(problem, guess, tol=tol, max_nodes=8000, verify=False,
+                                  throw=False)
+    return trial
+
+
+def continue_to(
+    solution: Solution,
+    target: TransferProblem,
+    *,
+    method: str = "collocation",
+    initial_step: float = 1.0,
+    min_step: float = 1.0 / 512,
+    max_steps: int = 200,
+    tol: float = 1e-6,
+    throw: bool = True,
+    **final_options,
+) -> Solution:
+    """Continue a solved pass to ``target`` (see module docstring); returns the target's Solution.
+
+    ``extra["continuation"]`` records the path: the accepted homotopy parameters and step count.
+    """
+    from .api import solve
+
+    started = time.perf_counter()
+    bounds = _bounds_path(solution, target)
+    start = solution.problem
+    w, step, current = 0.0, float(initial_step), solution
+    path, nsteps, failures = [0.0], 0, 0
+    while w < 1.0:
+        if nsteps >= max_steps:
+            break
+        nsteps += 1
+        w_try = min(1.0, w + step)
+        prob = interpolate_problem(start, target, w_try, bounds)
+        trial = _step(prob, current, tol)
+        if trial.status == Status.SUCCESS:
+            w, current = w_try, trial
+            path.append(w)
+            step = min(2.0 * step, 1.0)
+        else:
+            failures += 1
+            step *= 0.5
+            if step < min_step:
+                break
+    if w < 1.0:
+        detail = f"reached lambda = {w:.4g} of 1 after {nsteps} steps"
+        failed = dataclasses.replace(
+            current, success=False, status=Status.CONTINUATION_FAILED,
+            message=message_for(Status.CONTINUATION_FAILED, detail), method="continuation",
+            solve_time_s=time.perf_counter() - started,
+            extra={**current.extra, "continuation": {"path": path, "steps": nsteps}},
+        )
+        if throw:
+            failed.raise_for_status()
+        return failed
+    final = solve(target, method=method, guess=current, throw=False, **final_options)
+    info = {"path": path, "steps": nsteps, "failed_steps": failures,
+            "time_s": time.perf_counter() - started}
+    final = dataclasses.replace(final, extra={**final.extra, "continuation": info})
+    return final.raise_for_status() if throw else final

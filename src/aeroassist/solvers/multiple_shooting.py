@@ -1,0 +1,221 @@
+"""Multiple shooting with N nodes (clustered at both ends of the energy interval).
+
+Unknowns: the scaled co-states at e1 and the full scaled state/co-state at the interior nodes;
+equations: continuity at the interior nodes and the exit conditions (28).  Each interval is
+integrated with its variational equations (CVODES), so the block-bidiagonal Jacobian is exact.
+Splitting the interval bounds the growth of the forward-unstable co-state dynamics, which widens
+the region of convergence compared with single shooting (report section 5).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ._core import clustered_grid, default_scales, quiet_failures, scaled_system
+from .collocation import _guess_arrays
+from .result import Solution, Status
+from .shooting import dense_from_initial
+from .verification import assemble
+
+
+@dataclass(frozen=True, slots=True)
+class MultipleShooting:
+    """Multiple shooting strategy: ``MultipleShooting(nodes=16)``."""
+
+    nodes: int = 16
+    tol: float = 1e-10
+    max_iter: int = 50
+    grid: int = 4001
+
+    name = "multiple-shooting"
+
+
+def solve_multiple_shooting(
+    problem,
+    guess,
+    *,
+    nodes: int = 16,
+    tol: float = 1e-10,
+    max_iter: int = 50,
+    grid: int = 4001,
+    verify: bool = True,
+    throw: bool = True,
+) -> Solution:
+    """Solve the TPBVP by multiple shooting from a guess trajectory.
+
+    Parameters
+    ----------
+    problem : TransferProblem
+    guess : Solution or object with ``e``, ``Z``
+    nodes : int
+        Number of shooting intervals N (>= 1; N = 1 is single shooting).
+    tol : float
+        Tolerance on the max-norm of the scaled residual (continuity and exit conditions).
+    max_iter, grid, verify, throw : as in :func:`~aeroassist.solvers.shooting.solve_shooting`.
+
+    Returns
+    -------
+    Solution
+    """
+    if int(nodes) != nodes or nodes < 1:
+        raise ValueError(f"nodes = {nodes!r}: must be an integer >= 1")
+    started = time.perf_counter()
+    N = int(nodes)
+    s_nodes = clustered_grid(N + 1)
+    _, Zg = _guess_arrays(guess, problem, 400)
+    D = default_scales(problem, Zg)
+    sys = scaled_system(problem, tuple(D))
+    s_g = clustered_grid(400)
+    Zn = np.vstack([np.interp(s_nodes, s_g, row) for row in Zg]) / D[:, None]
+    Fmap = sys.interval_integrator.map(N)
+    AB = np.vstack([s_nodes[:-1], s_nodes[1:]])
+    nfev = 0
+
+    def unpack(w):
+        Z = np.empty((4, N))
+        Z[:2, 0] = sys.target_start
+        Z[2:, 0] = w[:2]
+        Z[:, 1:] = w[2:].reshape(N - 1, 4).T if N > 1 else Z[:, 1:]
+        return Z
+
+    def evaluate(w):
+        nonlocal nfev
+        nfev += 1
+        Z = unpack(w)
+        try:
+            with quiet_failures():
+                zb, _, S = Fmap(Z, AB)
+        except RuntimeError:
+            return None
+        zb = np.asarray(zb)
+        S = np.asarray(S)  # 4 x 4N
+        if not (np.all(np.isfinite(zb)) and np.all(np.isfinite(S))):
+            return None
+        r = np.empty(4 * N - 2)
+        r[: 4 * (N - 1)] = (zb[:, :-1] - Z[:, 1:]).T.ravel()
+        r[4 * (N - 1):] = zb[:2, -1] - sys.target_end
+        return r, S
+
+    def jacobian(S):
+        rows, cols, vals = [], [], []
+        n = 4 * N - 2
+
+        def col_of(k, j):  # column index of unknown j (0..3) at node k
+            return j - 2 if k == 0 else 2 + 4 * (k - 1) + j
+
+        for k in range(N):
+            Sk = S[:, 4 * k: 4 * k + 4]
+            r0 = 4 * k
+            nrow = 4 if k < N - 1 else 2
+            for i in range(nrow):
+                for j in range(4):
+                    if k == 0 and j < 2:
+                        continue
+                    rows.append(r0 + i)
+                    cols.append(col_of(k, j))
+                    vals.append(Sk[i, j])
+            if k < N - 1:
+                for i in range(4):
+                    rows.append(r0 + i)
+                    cols.append(col_of(k + 1, i))
+                    vals.append(-1.0)
+        return sp.csc_matrix((vals, (rows, cols)), shape=(n, n))
+
+    w = np.concatenate([Zn[2:, 0], Zn[:, 1:N].T.ravel()])
+    out = evaluate(w)
+    nit = 0
+    status, detail = Status.MAX_ITERATIONS, f"{max_iter} iterations"
+    if out is None:
+        status, detail = Status.INTEGRATION_FAILED, "at the initial guess"
+    else:
+        r, S = out
+        while True:
+            rn = float(np.max(np.abs(r)))
+            if rn <= tol:
+                status, detail = Status.SUCCESS, ""
+                break
+            if nit >= max_iter:
+                break
+            nit += 1
+            try:
+                dw = spla.spsolve(jacobian(S), -r)
+            except (RuntimeError, ValueError):
+                status, detail = Status.SINGULAR_JACOBIAN, f"at iteration {nit}"
+                break
+            if not np.all(np.isfinite(dw)):
+                status, detail = Status.SINGULAR_JACOBIAN, f"at iteration {nit}"
+                break
+            alpha, accepted = 1.0, False
+            rn2 = float(np.linalg.norm(r))
+            while alpha >= 1e-8:
+                o2 = evaluate(w + alpha * dw)
+                if o2 is not None and np.linalg.norm(o2[0]) <= (1.0 - 1e-4 * alpha) * rn2:
+                    w, (r, S), accepted = w + alpha * dw, o2, True
+                    break
+                alpha *= 0.5
+            if not accepted:
+                status, detail = Status.LINE_SEARCH_FAILED, f"at iteration {nit}, residual {rn:.3g}"
+                break
+        res_norm = float(np.max(np.abs(r)))
+    converged = status == Status.SUCCESS
+    # The output trajectory: each interval integrated from its node, concatenated.
+    Z = unpack(w)
+    try:
+        e_all, Z_all, J_all, t_all = [], [], [], []
+        J0 = t0 = 0.0
+        per = max(16, 2 * grid // N)
+        for k in range(N):
+            sub = scaled_system(problem, tuple(D))
+            ek, Zk, Jk, tk = _interval_dense(sub, Z[:, k], s_nodes[k], s_nodes[k + 1], per)
+            sl = slice(0, None) if k == 0 else slice(1, None)
+            e_all.append(ek[sl])
+            Z_all.append(Zk[:, sl])
+            J_all.append(J0 + Jk[sl])
+            t_all.append(t0 + tk[sl])
+            J0 += Jk[-1]
+            t0 += tk[-1]
+        e, Zd, J, t = (np.concatenate(e_all), np.hstack(Z_all), np.concatenate(J_all),
+                       np.concatenate(t_all))
+    except RuntimeError:
+        e, Zd, J, t = dense_from_initial(sys, Z[:, 0], grid)
+    sol = assemble(
+        problem, method="multiple-shooting", e=e, Z=Zd, J=J, t=t, converged=converged,
+        status=status, detail=detail, nit=nit, nfev=nfev,
+        residuals={"continuity_and_exit_scaled": res_norm if out is not None else np.inf},
+        started=started, verify=verify, extra={"nodes": N, "node_e": sys.e_of_s(s_nodes)},
+    )
+    return sol.raise_for_status() if throw else sol
+
+
+def _interval_dense(sys, zt_a, s_a, s_b, n):
+    """Integrate the scaled system on [s_a, s_b] from zt_a with n output samples."""
+    import casadi as ca
+
+    from ._core import ATOL, MAX_STEPS, QUIET, RTOL
+
+    key = ("dense", n)
+    cache = sys.__dict__.setdefault("_interval_dense_cache", {})
+    if key not in cache:
+        tau = ca.SX.sym("tau")
+        ab = ca.SX.sym("ab", 2)
+        ds = ab[1] - ab[0]
+        sub = ab[0] + ds * tau
+        ode = ds * ca.substitute(sys._ode, sys.s, sub)
+        quad = ds * ca.substitute(sys._q, sys.s, sub)
+        u = clustered_grid(n)
+        cache[key] = ca.integrator("dense_iv", "cvodes",
+                                   {"x": sys.zt, "p": ab, "t": tau, "ode": ode, "quad": quad},
+                                   0.0, u[1:].tolist(),
+                                   {"abstol": ATOL, "reltol": RTOL, "max_num_steps": MAX_STEPS,
+                                    **QUIET})
+    out = cache[key](x0=zt_a, p=[s_a, s_b])
+    u = clustered_grid(n)
+    s = s_a + (s_b - s_a) * u
+    Zt = np.hstack([np.asarray(zt_a).reshape(4, 1), np.asarray(out["xf"])])
+    Q = np.hstack([np.zeros((2, 1)), np.asarray(out["qf"])])
+    return sys.e_of_s(s), Zt * sys.D[:, None], Q[0], Q[1]
