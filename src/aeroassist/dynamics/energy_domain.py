@@ -36,20 +36,24 @@ class EnergyModel:
         ``c1bar V^3 / C_D + c2bar / V`` for a heating law of the form ``A rho^0.5 V^3``.
     altitude, radius, rho, qdot, load_g, dynamic_pressure_kpa, dt_de : path quantities.
 
+    ``density_factor`` multiplies the atmosphere's density; when it is a CasADi symbol (a run-time
+    parameter for guidance) only the expressions are built, not the compiled functions.
+
     Compiled functions
     ------------------
     f(e, x, C_L) -> x';  L(e, x, C_L) -> running cost;  path(e, x, C_L) -> named path quantities.
     """
 
-    def __init__(self, problem) -> None:
+    def __init__(self, problem, density_factor=1.0) -> None:
         self.problem = problem
+        self.density_factor = density_factor
         mu = problem.earth.mu_km3_s2
         e, V, gamma, C_L = (ca.SX.sym(n) for n in ("e", "V", "gamma", "C_L"))
         self.e, self.V, self.gamma, self.C_L = e, V, gamma, C_L
         self.x = ca.vertcat(V, gamma)
         r = 2.0 * mu / (V * V + 2.0 * e)  # eq. (19)
-        _, Vdot, gdot = planar_rates(problem, r, V, gamma, C_L)
-        a = aerodynamics(problem, r, V, C_L)
+        _, Vdot, gdot = planar_rates(problem, r, V, gamma, C_L, density_factor)
+        a = aerodynamics(problem, r, V, C_L, density_factor)
         edot = V * a["D_m"]  # eq. (18)
         self.radius = r
         self.altitude = a["altitude"]  # eq. (26)
@@ -64,6 +68,8 @@ class EnergyModel:
         c2 = problem.cost.c2bar
         self.cost = (c1 * a["qdot"] ** 2 + c2 * a["D_m"]) / edot  # eq. (30) -> (32)
         args = [e, self.x, C_L]
+        if not isinstance(density_factor, (int, float)):  # a symbolic parameter: no Functions
+            return
         self.f = ca.Function("energy_rates", args, [self.rates], ["e", "x", "C_L"], ["dx_de"])
         self.L = ca.Function("running_cost", args, [self.cost], ["e", "x", "C_L"], ["L"])
         self.path_names = ("altitude_km", "qdot_w_cm2", "load_g", "dynamic_pressure_kpa", "dt_de",

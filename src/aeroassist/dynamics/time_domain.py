@@ -21,15 +21,18 @@ from scipy.interpolate import CubicSpline
 from ..constants import G0_KM_S2, KG_KM_S2_TO_KPA
 
 
-def aerodynamics(problem, r, V, C_L):
+def aerodynamics(problem, r, V, C_L, density_factor=1.0):
     """Density and specific aerodynamic forces at radius ``r`` (km), speed ``V`` (km/s).
+
+    ``density_factor`` multiplies the atmosphere's density (1 = the model; a CasADi symbol makes
+    it a run-time parameter, e.g. the density ratio a guidance loop estimates from drag).
 
     Returns a dict of CasADi expressions (or floats): ``rho`` (kg/km^3), ``D_m`` and ``L_m``
     (km/s^2, eqs. 12 and 14), ``qdot`` (W/cm^2, eq. 29), ``load_g`` (sqrt(L^2+D^2)/(m g0)) and
     ``dynamic_pressure_kpa``.
     """
     h = r - problem.earth.radius_km  # eq. (25)
-    rho = problem.atmosphere.density_expr(h)
+    rho = density_factor * problem.atmosphere.density_expr(h)
     veh = problem.vehicle
     qS = 0.5 * rho * veh.S_bar_km2_kg * V * V
     C_D = veh.drag_coefficient(C_L)
@@ -47,14 +50,14 @@ def aerodynamics(problem, r, V, C_L):
     }
 
 
-def planar_rates(problem, r, V, gamma, C_L):
+def planar_rates(problem, r, V, gamma, C_L, density_factor=1.0):
     """Planar equations (7)-(9) without Earth rotation: ``(rdot, Vdot, gammadot)``.
 
     ``rdot = V sin(gamma)``, ``Vdot = -D/m - mu sin(gamma)/r^2``,
     ``gammadot = L/(mV) + (V/r - mu/(r^2 V)) cos(gamma)``.
     """
     mu = problem.earth.mu_km3_s2
-    a = aerodynamics(problem, r, V, C_L)
+    a = aerodynamics(problem, r, V, C_L, density_factor)
     g = mu / (r * r)  # eq. (10)
     rdot = V * ca.sin(gamma)  # eq. (7)
     Vdot = -a["D_m"] - g * ca.sin(gamma)  # eq. (8)

@@ -42,9 +42,15 @@ class OptimalControlModel:
     H_fixed(e, x, p, C_L) and costate_fixed(e, x, p, C_L) for tests.
     """
 
-    def __init__(self, problem) -> None:
+    def __init__(self, problem, density_factor=None) -> None:
         self.problem = problem
-        m = energy_model(problem)
+        if density_factor is None:
+            m = energy_model(problem)
+        else:  # a symbolic density factor: a parametrised model (expressions only, see below)
+            from ..dynamics.energy_domain import EnergyModel
+
+            m = EnergyModel(problem, density_factor)
+        self.density_factor = density_factor
         self.energy = m
         e, x, C_L = m.e, m.x, m.C_L
         p = ca.SX.sym("p", 2)
@@ -66,6 +72,8 @@ class OptimalControlModel:
         self.costate_rates = -ca.gradient(H, x)  # eq. (35), C_L held fixed
         z_rates = ca.vertcat(m.rates, self.costate_rates)
         self.z_rates = ca.substitute(z_rates, C_L, self.C_star)
+        if density_factor is not None:  # parametrised: the caller builds its own functions
+            return
         H_star = ca.substitute(H, C_L, self.C_star)
         dH_de = ca.substitute(ca.jacobian(H, e), C_L, self.C_star)
         L_star = ca.substitute(m.cost, C_L, self.C_star)

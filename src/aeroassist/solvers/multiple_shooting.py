@@ -19,7 +19,6 @@ import scipy.sparse.linalg as spla
 from ._core import clustered_grid, default_scales, quiet_failures, scaled_system
 from .collocation import _guess_arrays
 from .result import Solution, Status
-from .shooting import dense_from_initial
 from .verification import assemble
 
 
@@ -182,7 +181,13 @@ def solve_multiple_shooting(
         e, Zd, J, t = (np.concatenate(e_all), np.hstack(Z_all), np.concatenate(J_all),
                        np.concatenate(t_all))
     except RuntimeError:
-        e, Zd, J, t = dense_from_initial(sys, Z[:, 0], grid)
+        # the node values do not integrate into a pass (only possible when not converged):
+        # keep the nodes as the diagnostic, with NaN quadratures
+        converged = False
+        if status == Status.SUCCESS:
+            status, detail = Status.INTEGRATION_FAILED, "dense output of the converged nodes"
+        e, Zd = sys.e_of_s(s_nodes[:-1]), Z * D[:, None]
+        J = t = np.full(e.shape, np.nan)
     sol = assemble(
         problem, method="multiple-shooting", e=e, Z=Zd, J=J, t=t, converged=converged,
         status=status, detail=detail, nit=nit, nfev=nfev,
