@@ -29,7 +29,7 @@ RTOL = 1e-12
 ATOL = 1e-12
 #: Step limit: a converged pass takes ~1e3-1e4 steps; a trial that skips out of the atmosphere
 #: (where the energy-domain rates grow like 1/rho) is abandoned quickly.
-MAX_STEPS = 30000
+MAX_STEPS = 10000
 #: Integrator options that keep failed trial integrations (expected during searches) quiet.
 QUIET = {"disable_internal_warnings": True, "show_eval_warnings": False}
 

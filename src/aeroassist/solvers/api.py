@@ -10,13 +10,13 @@ from .multiple_shooting import solve_multiple_shooting
 from .result import Solution, Status, message_for
 from .shooting import solve_shooting
 
-METHODS = ("shooting", "multiple-shooting", "collocation")
+METHODS = ("auto", "shooting", "multiple-shooting", "collocation")
 
 
 def solve(
     problem,
     *,
-    method: str = "collocation",
+    method: str = "auto",
     guess=None,
     tol: float | None = None,
     nodes: int = 16,
@@ -29,8 +29,9 @@ def solve(
     Parameters
     ----------
     problem : TransferProblem
-    method : {"collocation", "shooting", "multiple-shooting"}
-        The indirect method.
+    method : {"auto", "collocation", "shooting", "multiple-shooting"}
+        The indirect method; ``"auto"`` (default) is multiple shooting (fast, exact Jacobian), with
+        collocation when multiple shooting does not converge from the guess.
     guess : Solution or trajectory or co-states, optional
         A starting point.  Without one, :func:`automatic_guess` finds it: a structured search on
         the initial co-states, and, failing that, continuation from a related problem that the
@@ -58,13 +59,20 @@ def solve(
     if auto:
         guess = automatic_guess(problem, method=method)
         if isinstance(guess, Solution):  # continuation produced the target's solution already
-            if guess.method == method or not guess.success:
+            if guess.method == method or method == "auto" or not guess.success:
                 guess = dataclasses.replace(guess, solve_time_s=time.perf_counter() - started)
                 return guess.raise_for_status() if throw else guess
     kw = dict(verify=verify, throw=False, **options)
     if tol is not None:
         kw["tol"] = tol
-    if method == "collocation":
+    if method == "auto":
+        sol = solve_multiple_shooting(problem, guess, nodes=nodes, **kw)
+        if not sol.success:
+            first = sol
+            sol = solve_collocation(problem, guess, **kw)
+            if not sol.success:
+                sol = dataclasses.replace(sol, extra={**sol.extra, "multiple_shooting": first})
+    elif method == "collocation":
         sol = solve_collocation(problem, guess, **kw)
     elif method == "shooting":
         sol = solve_shooting(problem, guess, **kw)
@@ -76,38 +84,75 @@ def solve(
     return sol.raise_for_status() if throw else sol
 
 
-def automatic_guess(problem, *, method: str = "collocation"):
+#: Solutions of problems without control bounds found by the automatic guess, reused as the
+#: starting point of continuation when the same problem is solved with bounds.
+_BASE_SOLUTIONS: dict = {}
+_BASE_LIMIT = 32
+
+
+def _base_solution(base):
+    """A solution of ``base`` (no control bounds) from the search, cached for later continuation."""
+    from .initial_guess import search
+
+    if base in _BASE_SOLUTIONS:
+        return _BASE_SOLUTIONS[base]
+    found = search(base)
+    sol = None
+    for g in found:
+        sol = _polish(base, g)
+        if sol.status == Status.SUCCESS:
+            break
+    if sol is not None and sol.status == Status.SUCCESS:
+        if len(_BASE_SOLUTIONS) >= _BASE_LIMIT:
+            _BASE_SOLUTIONS.pop(next(iter(_BASE_SOLUTIONS)))
+        _BASE_SOLUTIONS[base] = sol
+        return sol
+    return None
+
+
+def _polish(problem, guess):
+    """Multiple shooting from a guess, collocation if that fails (no verification)."""
+    sol = solve_multiple_shooting(problem, guess, verify=False, throw=False)
+    if sol.status != Status.SUCCESS:
+        sol = solve_collocation(problem, guess, verify=False, throw=False)
+    return sol
+
+
+def automatic_guess(problem, *, method: str = "auto"):
     """A starting point for ``problem`` that needs nothing from the user.
 
-    Returns a trajectory guess (for the solvers) or, when continuation was needed, the continued
-    Solution of ``problem`` itself.  Raises :class:`SolveError` with NO_INITIAL_GUESS if nothing
-    works.
+    Without control bounds: the structured co-state search (:mod:`.initial_guess`).  With bounds:
+    continuation from the same problem without bounds (whose solution is found by the search and
+    cached), then the search on the bounded problem itself.  Last resort: continuation from the
+    report's case with the same weights.  Returns a trajectory guess, or the continued Solution of
+    ``problem`` itself; raises :class:`SolveError` with NO_INITIAL_GUESS if nothing works.
     """
     from ..problem import TransferProblem
     from .continuation import continue_to
     from .initial_guess import search
-
-    found = search(problem)
-    if found:
-        return found[0]
-    bases = []
-    if problem.cl_bounds is not None:
-        bases.append(problem.with_cl_bounds(None, None))
-    report = TransferProblem.report_case(problem.cost.c2bar, c1=problem.cost.c1bar)
-    if report != problem:
-        bases.append(report)
-    for base in bases:
-        g = search(base)
-        if not g:
-            continue
-        base_sol = solve_collocation(base, g[0], throw=False, verify=False)
-        if base_sol.status not in (Status.SUCCESS,):
-            continue
-        sol = continue_to(base_sol, problem, method=method, throw=False)
-        if sol.status != Status.CONTINUATION_FAILED:
-            return sol
     from .result import SolveError
 
+    final = "multiple-shooting" if method == "auto" else method
+    if problem.cl_bounds is None:
+        found = search(problem)
+        if found:
+            return found[0]
+    else:
+        base = _base_solution(problem.with_cl_bounds(None, None))
+        if base is not None:
+            sol = continue_to(base, problem, method=final, throw=False)
+            if sol.status == Status.SUCCESS:
+                return sol
+        found = search(problem)
+        if found:
+            return found[0]
+    report = TransferProblem.report_case(problem.cost.c2bar, c1=problem.cost.c1bar)
+    if report.with_cl_bounds(None, None) != problem.with_cl_bounds(None, None):
+        base = _base_solution(report)
+        if base is not None:
+            sol = continue_to(base, problem, method=final, throw=False)
+            if sol.status == Status.SUCCESS:
+                return sol
     raise SolveError(_no_guess(problem, method))
 
 

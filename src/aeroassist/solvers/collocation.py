@@ -152,6 +152,7 @@ def solve_collocation(
         # output on the clustered grid merged with the adapted mesh (dense where the solution is
         # steep or has kinks at saturation switches)
         s = np.union1d(clustered_grid(grid), res.x)
+        s = s[np.concatenate([[True], np.diff(s) > 1e-12])]
         Ys = res.sol(s)
         Zs = Ys[:4] * D[:, None]
         J, t = Ys[4], Ys[5]

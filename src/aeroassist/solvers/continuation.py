@@ -130,10 +130,10 @@ def interpolate_problem(start: TransferProblem, target: TransferProblem, w: floa
 
 def _step(problem, guess, tol):
     """One continuation step: multiple shooting (fast, exact Jacobian), collocation if it fails."""
-    trial = solve_multiple_shooting(problem, guess, nodes=16, tol=1e-8, max_iter=15, verify=False,
+    trial = solve_multiple_shooting(problem, guess, nodes=16, tol=1e-8, max_iter=10, verify=False,
                                     throw=False)
     if trial.status != Status.SUCCESS:
-        trial = solve_collocation(problem, guess, tol=tol, max_nodes=8000, verify=False,
+        trial = solve_collocation(problem, guess, tol=tol, max_nodes=3000, verify=False,
                                   throw=False)
     return trial
 
@@ -142,7 +142,7 @@ def continue_to(
     solution: Solution,
     target: TransferProblem,
     *,
-    method: str = "collocation",
+    method: str = "multiple-shooting",
     initial_step: float = 0.25,
     min_step: float = 1.0 / 512,
     max_steps: int = 200,

@@ -151,7 +151,7 @@ def solve_multiple_shooting(
                 break
             alpha, accepted = 1.0, False
             rn2 = float(np.linalg.norm(r))
-            while alpha >= 1e-8:
+            while alpha >= 1.0 / 1024:
                 o2 = evaluate(w + alpha * dw)
                 if o2 is not None and np.linalg.norm(o2[0]) <= (1.0 - 1e-4 * alpha) * rn2:
                     w, (r, S), accepted = w + alpha * dw, o2, True

@@ -78,7 +78,7 @@ def newton_shooting(sys, p0t, *, tol: float, max_iter: int):
             break
         alpha, accepted = 1.0, False
         rn2 = float(np.linalg.norm(r))
-        while alpha >= 1e-8:
+        while alpha >= 1.0 / 1024:
             trial = zt0.copy()
             trial[2:] += alpha * dp
             o2 = integ(trial)

@@ -49,8 +49,10 @@ class CostateTrajectory:
     def __init__(self, problem, e, Z) -> None:
         self.problem = problem
         self.model = ocp_model(problem)
-        self.e = np.asarray(e, dtype=float)
-        self.Z = np.asarray(Z, dtype=float)
+        e = np.asarray(e, dtype=float)
+        keep = np.concatenate([[True], np.diff(e) > 0.0])  # the spline needs increasing e
+        self.e = e[keep]
+        self.Z = np.asarray(Z, dtype=float)[:, keep]
         dZ = self.model.evaluate(self.model.rhs, self.e, self.Z)
         self._spline = CubicHermiteSpline(self.e, self.Z, dZ, axis=1)
 
