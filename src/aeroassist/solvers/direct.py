@@ -13,34 +13,37 @@ end), and the dynamics ``x' = f(e, x, C_L)`` of the :class:`~aeroassist.dynamics
 EnergyModel` -- the single symbolic definition, called here on the NLP variables -- are imposed at
 the Radau points (order ``2d - 1`` at the mesh points).  The cost (32) is the Radau quadrature of
 the model's running cost.  States are scaled by the entry speed and flight-path angle, the cost by
-the cost of the initial guess; the mesh is clustered at both ends, where the density is small and
-``V, gamma`` change fast per unit of ``e`` (the vehicle climbs ~8 km in the last 0.1 of ``e``), and
-refined where the collocation defect between the Radau points is large or ``C_L`` changes fast,
-until ``J`` changes by less than ``tol``.  The NLP derivatives are exact: each interval is one
-CasADi SX function, mapped over the mesh, whose gradient, Jacobian and Hessian blocks are
-assembled into the sparse NLP derivatives (so building an NLP costs ~0.1 s at any mesh size).
+the J of the previous NLP.  The mesh is clustered at both ends, where the density is small and
+``V, gamma`` change fast per unit of ``e`` (the vehicle climbs ~8 km in the last 0.1 of ``e``),
+and refined where the collocation defect between the Radau points is large, where C_L changes
+fast, and next to the junctions of bound and limit arcs, until J changes by less than ``tol``.
+The NLP derivatives are exact: each interval is one CasADi SX function, mapped over the mesh,
+whose gradient, Jacobian and Hessian blocks are assembled into the sparse NLP derivatives (an NLP
+is built in ~0.1 s at any mesh size).  Path limits (heating rate, load factor, dynamic pressure)
+are imposed at every Radau point; the minimum altitude, and an altitude window that keeps
+``exp(-h/beta)`` finite during the iterations, bound V at every node through eq. (19).
 
 Two control parametrisations
 ----------------------------
 The energy-domain rates and running cost depend on the control only through ``w1 = 1/C_D`` and
-``w2 = C_L/C_D`` (every term of (20)-(21) and (32) is independent of ``C_L`` or proportional to one of
-them), and the Hamiltonian (36) is linear in ``(w1, w2)``.  As ``C_L`` runs over the reals, ``(w1,
-w2)`` runs over the ellipse ``C_D0 w1^2 + K w2^2 = w1`` (the origin is ``|C_L| -> inf``).  The NLP in
-``C_L`` therefore has, at *every* collocation point, a local minimiser of H that is not the global
-one (a bound of the admissible interval, or ``|C_L| -> inf``), and IPOPT from a generic start
-parks some points there: a combinatorial family of spurious local minima (J = 21..38 for c2bar = 1
-with ``|C_L| <= 1`` on different meshes, against 14.04 for the true optimum), and, without bounds,
-divergence to ``|C_L| ~ 1e3..1e13``.  So the solve has two phases:
+``w2 = C_L/C_D`` (each term of (20)-(21) and (32) is independent of C_L or proportional to one of
+them), and the Hamiltonian (36) is linear in ``(w1, w2)``.  As C_L runs over the reals, ``(w1,
+w2)`` runs over the ellipse ``C_D0 w1^2 + K w2^2 = w1`` (its origin is ``|C_L| -> inf``).  In C_L,
+H therefore has at *every* collocation point a local minimiser that is not the global one (a
+bound of the admissible interval, or ``|C_L| -> inf``), and IPOPT from a generic start parks
+points there: a combinatorial family of spurious local minima of the NLP (J = 21..38 for c2bar =
+1 with ``|C_L| <= 1`` on different meshes, against 14.081 for the optimum), and, without bounds,
+divergence to ``|C_L| ~ 1e3..1e13``.  The solve therefore has two phases:
 
-1. **hodograph form** (robust): the controls are ``(w1, w2)`` scaled, constrained to the *filled*
-   ellipse cut by the chord between the points of the C_L bounds -- the convex hull of the
-   admissible hodograph.  H is linear in them, so at each point its minimiser over this convex set
-   is unique and lies on the admissible arc; the spurious minima disappear.  The decomposition
-   ``f = f0 + f1 w1 + f2 w2`` is *derived* from the model (evaluated at ``C_L = 0, +-1``) and
-   checked to be exact, not typed.
-2. **lift form** (polish): the same NLP in ``C_L`` on the final mesh, warm-started from phase 1 with
-   a small barrier parameter, so the result is an exact solution of the classical problem
-   (``C_L`` on the drag polar), with its multipliers.
+1. **hodograph form** (robust): the controls are ``(w1, w2)`` (scaled), constrained to the
+   *filled* ellipse cut by the chord through the points of the C_L bounds -- the convex hull of
+   the admissible hodograph.  H is linear in them, so its minimiser over this convex set is
+   unique at each point and lies on the admissible arc: the spurious minima are gone.  The
+   decomposition ``f = f0 + f1 w1 + f2 w2`` is *derived* from the model (evaluated at C_L = 0,
+   +-1) and checked to be exact, not typed.  A point strictly inside the set would be a relaxed
+   (chattering) control; ``extra["relaxation_gap"]`` reports how far phase 1 is from the polar.
+2. **lift form** (polish): the same NLP in C_L on the final mesh, warm-started from phase 1
+   inside a +-0.05 trust region per point, so the result solves the classical problem exactly.
 
 The unbounded problem has no minimiser for a direct method
 ----------------------------------------------------------
@@ -49,26 +52,36 @@ the entry altitude, and the infimum of J (~2.2 for c2bar = 1) is approached by e
 ``|C_L|``, not attained.  The report's trajectory is a *strict local* minimum (reduced Hessian
 positive definite, smallest eigenvalue ~2e-4 on a 100-interval mesh -- weak).  For a problem
 without C_L bounds the direct method therefore imposes a trust bound ``|C_L| <= cl_trust`` (3 by
-default, well above the report's max of 2.02).  If the trust bound is inactive at the solution,
-the solution is a local minimum of the unbounded problem; if it is active, the solve ends with
-``Status.DEGENERATE_CONTROL`` (the unbounded problem has no finite minimiser near it).
+default, above the report's largest C_L of 2.02).  If it is inactive at the solution, the
+solution is a local minimum of the unbounded problem (the report's, from the generic start); if
+it is active, the solve ends with ``Status.DEGENERATE_CONTROL``.
 
 Co-state estimates
 ------------------
-With CasADi's Lagrangian ``f + lam^T g`` and the defects ``sum_j C_jr x_j - h f_r`` (scaled), the
-defect multipliers of the Radau points estimate the co-states of (35):
-``p(e_r) = -lam_r J_ref / (B_r x_scale)`` (``B_r`` the Radau weights), and the multiplier ``nu`` of
-the initial condition gives ``p(e1) = -nu J_ref / x_scale`` (the sensitivity of the optimal cost to
-the entry state, which is what p(e1) is).  On constrained arcs the estimates are those of the
-directly adjoined state constraints.
+With CasADi's Lagrangian ``f + lam^T g`` and the scaled defects ``sum_j C_jr x_j - h f_r``, the
+defect multipliers estimate the co-states of (35): ``p(e_r) = -lam_r J_ref / (B_r x_scale)``
+(``B_r`` the Radau weights), and the multiplier ``nu`` of the entry condition gives ``p(e1) = -nu
+J_ref / x_scale`` -- the sensitivity of the optimal cost to the entry state, which is what
+``p(e1)`` is.  On constrained arcs they are the co-states of the directly adjoined constraints.
+
+Infeasibility
+-------------
+When the NLP fails from the generic start, a reachability problem (the exit state nearest to the
+required one, with the dynamics, bounds and minimum altitude) decides: a miss means no admissible
+pass exists (``Status.INFEASIBLE``, the nearest reachable state in the message); otherwise its
+pass starts the NLP again.  A heating-rate limit that makes the NLP infeasible is compared with
+the lowest peak heating rate (the min-max problem): below it, ``Status.INFEASIBLE`` with that
+value; above it, the min-max pass (feasible) starts the NLP again.
 
 References
 ----------
-Report sections 2-5 (eqs. 20-21, 29, 32, 35, 36).  D. Garg et al., "Direct trajectory
+Report sections 2-5 (eqs. 19-21, 29, 32, 35, 36).  D. Garg et al., "Direct trajectory
 optimization and costate estimation of finite-horizon and infinite-horizon optimal control problems
 using a Radau pseudospectral method", Comput. Optim. Appl. 49 (2011) 335-358.  J. T. Betts,
 *Practical Methods for Optimal Control Using Nonlinear Programming*, 2nd ed., SIAM 2010, ch. 4
-(mesh refinement).
+(mesh refinement).  B. Acikmese and L. Blackmore, "Lossless convexification of a class of optimal
+control problems with non-convex control constraints", Automatica 47 (2011) 341-347 (the
+convex-hull idea of phase 1).
 """
 
 from __future__ import annotations
@@ -85,16 +98,18 @@ import casadi as ca
 import numpy as np
 
 from ..dynamics.energy_domain import energy_model
-from ..dynamics.time_domain import EnergySchedule, simulate
+from ..dynamics.time_domain import simulate
 from .result import Solution, SolveError, Status, message_for
 
 __all__ = [
+    "CollocationSchedule",
     "Direct",
     "VerificationTolerances",
     "add_direct_arguments",
     "direct_from_args",
     "min_peak_qdot",
     "solve_direct",
+    "verify_schedule",
 ]
 
 
@@ -109,14 +124,14 @@ class VerificationTolerances:
     bounds the relative violation of each path limit along the re-integration (0.5 %).
     """
 
-    exit_V_km_s: float = 2e-4
-    exit_gamma_rad: float = 2e-4
+    exit_V_km_s: float = 2e-5
+    exit_gamma_rad: float = 2e-5
     path_relative: float = 5e-3
 
 
 @dataclass(frozen=True, slots=True)
 class Direct:
-    """The direct method: ``Direct(mesh=60, degree=3, tol=1e-8).solve(problem)``.
+    """The direct method: ``Direct(mesh=30, degree=5, tol=1e-8).solve(problem)``.
 
     Parameters
     ----------
@@ -156,8 +171,8 @@ class Direct:
         Further IPOPT options.
     """
 
-    mesh: int | tuple[float, ...] = 60
-    degree: int = 3
+    mesh: int | tuple[float, ...] = 30
+    degree: int = 5
     tol: float = 1e-8
     defect_tol: float = 1e-7
     control_change: float = 0.05
@@ -209,8 +224,8 @@ class Direct:
 def solve_direct(
     problem,
     *,
-    mesh: int | Sequence[float] = 60,
-    degree: int = 3,
+    mesh: int | Sequence[float] = 30,
+    degree: int = 5,
     tol: float = 1e-8,
     refine: bool = True,
     initial_guess=None,
@@ -392,3 +407,1177 @@ class _BlockNLP:
         opts = {"grad_f": self._grad, "jac_g": self._jac, "hess_lag": self._hess,
                 "print_time": False, "error_on_fail": False, "ipopt": ipopt}
         return ca.nlpsol("direct", "ipopt", nlp, opts)
+
+
+# =============================================================================================
+# The energy-domain transcription on one mesh
+# =============================================================================================
+_HODOGRAPH, _LIFT = "hodograph", "lift"
+#: half-width of the per-point C_L trust region of the lift-form polish
+_POLISH_STEP = 0.05
+#: scaled miss of the exit state above which the reachability problem declares infeasibility
+_REACH_TOL = 1e-6
+#: weight of J / J_ref in the min-max objective (s + w J / J_ref), and its continuation to the
+#: lowest peak (see _DirectSolve._lowest_peak)
+_MINMAX_J_WEIGHT = 1e-2
+_MINMAX_CONTINUATION = (1e-3, 1e-4, 1e-5)
+
+
+def _lift_decomposition(F: ca.Function, e, x, C_D0: float, K: float):
+    """``F(e, x, C) = F0 + F1 / C_D(C) + F2 C / C_D(C)`` derived from three evaluations of F."""
+    f0, fp, fm = F(e, x, 0.0), F(e, x, 1.0), F(e, x, -1.0)
+    a0, a1 = 1.0 / C_D0, 1.0 / (C_D0 + K)
+    F2 = (fp - fm) / (2.0 * a1)
+    F1 = (f0 - 0.5 * (fp + fm)) / (a0 - a1)
+    return f0 - F1 * a0, F1, F2
+
+
+def _hodograph_point(C: float, C_D0: float, K: float) -> np.ndarray:
+    """Scaled hodograph ``(u1, u2) = (C_D0/C_D, (C/C_D) / (L/D)max)`` of a lift coefficient."""
+    if math.isinf(C):
+        return np.zeros(2)
+    ld = 0.5 / math.sqrt(C_D0 * K)
+    cd = C_D0 + K * C * C
+    return np.array([C_D0 / cd, C / (cd * ld)])
+
+
+@dataclass(frozen=True)
+class _Limits:
+    """The path limits imposed on the NLP (None = not imposed)."""
+
+    qdot: float | None = None
+    load: float | None = None
+    dynamic_pressure: float | None = None
+    min_altitude: float | None = None
+
+
+class _Transcription:
+    """The energy-domain NLP of one problem on one mesh, in the hodograph or the lift form.
+
+    Variables (scaled): ``X`` (2, M+1) = (V/V_ref, gamma/gamma_ref) at e1 and the M = N d Radau
+    points; ``U`` (nu, M) the controls at the Radau points (hodograph: (u1, u2); lift: C_L); and,
+    for the min-max problem, ``s`` (peak heating / Q_ref).
+    """
+
+    def __init__(self, problem, mesh: np.ndarray, degree: int, form: str,
+                 cl_bounds: tuple[float, float], limits: _Limits, minmax: bool,
+                 window: tuple[float, float], q_ref: float = 100.0,
+                 soft_exit: bool = False) -> None:
+        self.problem, self.form, self.minmax = problem, form, minmax
+        self.soft_exit = soft_exit
+        self.cl_bounds, self.limits, self.q_ref = cl_bounds, limits, float(q_ref)
+        model = energy_model(problem)
+        self.model = model
+        veh = problem.vehicle
+        C_D0, K = veh.C_D0, veh.K
+        self.C_D0, self.K = C_D0, K
+        self.ld_max = 0.5 / math.sqrt(C_D0 * K)
+        R = self.rad = _Radau(degree)
+        d = degree
+        mesh = np.asarray(mesh, dtype=float)
+        self.mesh = mesh
+        N = self.N = mesh.size - 1
+        M = self.M = N * d
+        self.d = d
+        h = np.diff(mesh)
+        self.h = h
+        self.tau = np.r_[0.0, (mesh[:-1, None] + h[:, None] * R.tau[None, 1:]).ravel()]
+        e1, e2 = problem.e1, problem.e2
+        self.e1, self.de = e1, e2 - e1
+        self.e = e1 + self.de * self.tau
+        gref = max(abs(problem.entry.gamma_rad), abs(problem.exit.gamma_rad), math.radians(1.0))
+        self.xs = np.array([problem.entry.speed_km_s, gref])
+        self.nu = 2 if form == _HODOGRAPH else 1
+
+        # -- the model's functions in this form --------------------------------------------
+        e, x, u = ca.SX.sym("e"), ca.SX.sym("x", 2), ca.SX.sym("u", self.nu)
+        if form == _HODOGRAPH:
+            w1, w2 = u[0] / C_D0, u[1] * self.ld_max
+            f0, f1, f2 = _lift_decomposition(model.f, e, x, C_D0, K)
+            l0, l1, l2 = _lift_decomposition(model.L, e, x, C_D0, K)
+            rates, cost = f0 + f1 * w1 + f2 * w2, l0 + l1 * w1 + l2 * w2
+            # |C_L| on the drag polar with the same drag, C_D = 1/w1 (the convex-hull form of
+            # a constraint that grows with |C_L|; exact on the polar)
+            # (+1e-10 keeps the derivative finite at C_L = 0, where the constraint is flat)
+            c_mag = ca.sqrt(ca.fmax(1.0 / ca.fmax(w1, 1e-12) - C_D0, 0.0) / K + 1e-10)
+            pth_p, pth_m = model.path(e, x, c_mag), model.path(e, x, -c_mag)
+            load = ca.fmax(pth_p[2], pth_m[2])
+            qdot, qdyn = pth_p[1], pth_p[3]
+            self._check_decomposition(rates, cost, e, x, u)
+        else:
+            rates, cost = model.f(e, x, u[0]), model.L(e, x, u[0])
+            pth = model.path(e, x, u[0])
+            qdot, load, qdyn = pth[1], pth[2], pth[3]
+        self.fun = ca.Function("form", [e, x, u], [rates, cost])
+        self.path = ca.Function("form_path", [e, x, u], [qdot, load, qdyn])
+
+        # -- one interval -------------------------------------------------------------------
+        nzx, nzu = 2 * (d + 1), self.nu * d
+        nz = nzx + nzu + (1 if minmax else 0)
+        z = ca.SX.sym("z", nz)
+        a = ca.SX.sym("a", 3)  # interval start (tau), length, 1 on the last interval
+        p = ca.SX.sym("p", 2)  # J_ref, and the weight of J in the min-max objective
+        xb = ca.reshape(z[:nzx], 2, d + 1)
+        ub = ca.reshape(z[nzx:nzx + nzu], self.nu, d)
+        ee = e1 + self.de * (a[0] + a[1] * ca.DM(R.tau[1:]).T)
+        xsc = ca.repmat(ca.DM(self.xs), 1, d)
+        Xp = xb[:, 1:] * xsc
+        F, Lr = self.fun.map(d)(ee, Xp, ub)
+        rows, lbc, ubc = [], [], []
+
+        def add(expr, lo, hi):
+            rows.append(expr)
+            lbc.extend([lo] * expr.numel())
+            ubc.extend([hi] * expr.numel())
+
+        add(ca.vec(ca.mtimes(xb, ca.DM(R.C)) - a[1] * self.de * F / xsc), 0.0, 0.0)  # defects
+        self.n_defect = 2 * d
+        self.chord = None
+        if form == _HODOGRAPH:
+            add(((2.0 * ub[0, :] - 1.0) ** 2 + ub[1, :] ** 2 - 1.0).T, -np.inf, 0.0)
+            lo, hi = cl_bounds
+            Pa, Pb = _hodograph_point(lo, C_D0, K), _hodograph_point(hi, C_D0, K)
+            tvec = Pb - Pa
+            nvec = np.array([-tvec[1], tvec[0]])
+            mid = 0.5 * (lo + hi) if math.isfinite(lo + hi) else (lo + 1 if math.isinf(hi)
+                                                                   else hi - 1)
+            if nvec @ (_hodograph_point(mid, C_D0, K) - Pa) < 0:
+                nvec = -nvec
+            nvec /= np.linalg.norm(nvec)
+            self.chord = (nvec, float(nvec @ Pa))
+            add((ca.mtimes(ca.DM(nvec).T, ub) - float(nvec @ Pa)).T, 0.0, np.inf)
+        Q, Ln, Qd = self.path.map(d)(ee, Xp, ub)
+        self.rows_of = {}
+        n0 = len(lbc)
+        if minmax:
+            add((Q / self.q_ref - z[nz - 1]).T, -np.inf, 0.0)
+            self.rows_of["qdot"] = (n0, n0 + d)
+        elif limits.qdot is not None:
+            add((Q / limits.qdot - 1.0).T, -np.inf, 0.0)
+            self.rows_of["qdot"] = (n0, n0 + d)
+        if limits.load is not None:
+            n1 = len(lbc)
+            add((Ln / limits.load - 1.0).T, -np.inf, 0.0)
+            self.rows_of["load"] = (n1, n1 + d)
+        if limits.dynamic_pressure is not None:
+            n1 = len(lbc)
+            add((Qd / limits.dynamic_pressure - 1.0).T, -np.inf, 0.0)
+            self.rows_of["dynamic_pressure"] = (n1, n1 + d)
+        quad = a[1] * self.de * ca.mtimes(Lr, ca.DM(R.B)) / p[0]
+        # min-max: among the passes of lowest peak heating, the one of least J (the weight is small
+        # enough that the peak is not traded for J: the peak sits at a corner of s + w J*(s))
+        obj = z[nz - 1] / N + p[1] * quad if minmax else quad
+        x2s = np.array([problem.exit.speed_km_s, problem.exit.gamma_rad]) / self.xs
+        if soft_exit:  # reachability: the squared miss of the exit state (scaled)
+            obj = a[2] * ca.sumsqr(xb[:, d] - ca.DM(x2s))
+        phi = ca.Function("interval", [z, a, p], [ca.vertcat(*rows), obj])
+        self.quad_fn = ca.Function("quad", [z, a, p], [quad]).map(N)
+        self.nc = len(lbc)
+
+        # -- global layout -------------------------------------------------------------------
+        self.nx = 2 * (M + 1)
+        self.nw = self.nx + self.nu * M + (1 if minmax else 0)
+        idx = np.zeros((N, nz), dtype=int)
+        for k in range(N):
+            xi = [2 * (k * d + r) + c for r in range(d + 1) for c in range(2)]
+            ui = [self.nx + self.nu * (k * d + r) + c for r in range(d) for c in range(self.nu)]
+            idx[k] = xi + ui + ([self.nw - 1] if minmax else [])
+        self.idx = idx
+        self.data = np.vstack([mesh[:-1], h, np.r_[np.zeros(N - 1), 1.0]])
+        Abc = ca.DM(ca.Sparsity.triplet(4, self.nw, [0, 1, 2, 3], [0, 1, 2 * M, 2 * M + 1]), 1.0)
+        self.blocks = _BlockNLP(phi, idx, self.data, self.nw, Abc)
+        x1 = np.array([problem.entry.speed_km_s, problem.entry.gamma_rad]) / self.xs
+        x2 = np.array([problem.exit.speed_km_s, problem.exit.gamma_rad]) / self.xs
+        x2_lo, x2_hi = (np.full(2, -np.inf), np.full(2, np.inf)) if soft_exit else (x2, x2)
+        self.lbg = np.r_[np.tile(lbc, N), x1, x2_lo]
+        self.ubg = np.r_[np.tile(ubc, N), x1, x2_hi]
+        self.ng = self.lbg.size
+
+        # -- variable bounds: the altitude window (and the minimum altitude) bound V ---------
+        mu, rE = problem.earth.mu_km3_s2, problem.earth.radius_km
+        top = problem.atmosphere.top_altitude_km
+        h_lo = window[0] if limits.min_altitude is None else max(window[0], limits.min_altitude)
+        V_lo = np.sqrt(np.maximum(2.0 * mu / (rE + top + window[1]) - 2.0 * self.e, 1e-6))
+        V_hi = np.sqrt(2.0 * mu / (rE + h_lo) - 2.0 * self.e)
+        self.V_hi_altitude = V_hi
+        glim = 1.2 / self.xs[1]
+        lbX = np.vstack([V_lo / self.xs[0], np.full(M + 1, -glim)])
+        ubX = np.vstack([V_hi / self.xs[0], np.full(M + 1, glim)])
+        if form == _HODOGRAPH:
+            lbU, ubU = np.tile([0.0, -1.0], M), np.tile([1.0, 1.0], M)
+        else:
+            lbU, ubU = np.full(M, cl_bounds[0]), np.full(M, cl_bounds[1])
+        self.lbw = np.r_[lbX.ravel(order="F"), lbU, [0.0] if minmax else []]
+        self.ubw = np.r_[ubX.ravel(order="F"), ubU, [np.inf] if minmax else []]
+
+    # -- helpers ---------------------------------------------------------------------------
+    def _check_decomposition(self, rates, cost, e, x, u) -> None:
+        """The hodograph form must reproduce the model exactly on the drag polar."""
+        fn = ca.Function("chk", [e, x, u], [rates, cost])
+        pr = self.problem
+        x0 = [pr.entry.speed_km_s * 0.9, 0.01]
+        e0 = 0.5 * (pr.e1 + pr.e2)
+        for C in (-2.3, -0.4, 0.7, 3.1):
+            uu = _hodograph_point(C, self.C_D0, self.K)
+            ref = np.r_[np.asarray(self.model.f(e0, x0, C)).ravel(),
+                        float(self.model.L(e0, x0, C))]
+            got = np.r_[np.asarray(fn(e0, x0, uu)[0]).ravel(), float(fn(e0, x0, uu)[1])]
+            if not np.allclose(got, ref, rtol=1e-9, atol=1e-12 * np.max(np.abs(ref))):
+                raise NotImplementedError(
+                    "the energy model is not affine in (1/C_D, C_L/C_D); the hodograph form of "
+                    "the direct method does not apply to it")
+
+    def controls_from_lift(self, C_L: np.ndarray) -> np.ndarray:
+        """The form's control array (nu, M) for lift coefficients (M,)."""
+        C_L = np.asarray(C_L, dtype=float)
+        if self.form == _LIFT:
+            return C_L[None, :]
+        cd = self.C_D0 + self.K * C_L * C_L
+        return np.vstack([self.C_D0 / cd, C_L / (cd * self.ld_max)])
+
+    def lift_from_controls(self, U: np.ndarray) -> np.ndarray:
+        if self.form == _LIFT:
+            return U[0].copy()
+        return U[1] * self.ld_max * self.C_D0 / np.maximum(U[0], 1e-300)
+
+    def pack(self, V, gamma, C_L, s: float | None = None) -> np.ndarray:
+        X = np.vstack([np.asarray(V) / self.xs[0], np.asarray(gamma) / self.xs[1]])
+        w = np.r_[X.ravel(order="F"), self.controls_from_lift(C_L).ravel(order="F")]
+        if self.minmax:
+            w = np.r_[w, 1.0 if s is None else s]
+        return np.clip(w, self.lbw, self.ubw)
+
+    def unpack(self, w: np.ndarray):
+        """(V, gamma) at the M+1 nodes, the form's controls (nu, M), s (min-max) or None."""
+        w = np.asarray(w, dtype=float).ravel()
+        X = w[: self.nx].reshape(self.M + 1, 2).T * self.xs[:, None]
+        U = w[self.nx: self.nx + self.nu * self.M].reshape(self.M, self.nu).T
+        return X[0], X[1], U, (float(w[-1]) if self.minmax else None)
+
+    def cost(self, w: np.ndarray, J_ref: float) -> float:
+        Z = np.asarray(w, dtype=float)[self.idx].T
+        return float(np.sum(np.asarray(self.quad_fn(Z, self.data, [J_ref, 0.0])))) * J_ref
+
+    def costates(self, lam_g: np.ndarray, J_ref: float) -> np.ndarray:
+        """p = (p_V, p_gamma) (2, M+1) from the defect and initial-condition multipliers."""
+        lam = np.asarray(lam_g, dtype=float).ravel()
+        L = lam[: self.N * self.nc].reshape(self.N, self.nc)[:, : self.n_defect]
+        L = L.reshape(self.N, self.d, 2).reshape(self.M, 2).T
+        weights = np.tile(self.rad.B, self.N)
+        p = -L * J_ref / (weights[None, :] * self.xs[:, None])
+        nu0 = lam[self.N * self.nc: self.N * self.nc + 2]
+        p0 = -nu0 * J_ref / self.xs
+        return np.hstack([p0[:, None], p])
+
+    def multipliers_from_costates(self, p: np.ndarray, J_ref: float) -> np.ndarray:
+        """Defect and boundary multipliers (lam_g) consistent with co-states p (2, M+1)."""
+        lam = np.zeros(self.ng)
+        weights = np.tile(self.rad.B, self.N)
+        Ld = -p[:, 1:] * weights[None, :] * self.xs[:, None] / J_ref  # (2, M)
+        blk = lam[: self.N * self.nc].reshape(self.N, self.nc)
+        blk[:, : self.n_defect] = Ld.T.reshape(self.N, self.d * 2)
+        lam[self.N * self.nc: self.N * self.nc + 2] = -p[:, 0] * self.xs / J_ref
+        return lam
+
+    def interval_polynomials(self, V, gamma, U):
+        """Per-interval state nodes (N, 2, d+1) and controls (N, nu, d)."""
+        X = np.vstack([V, gamma])
+        k = np.arange(self.N)[:, None] * self.d + np.arange(self.d + 1)[None, :]
+        Xk = np.transpose(X[:, k], (1, 0, 2))
+        Uk = np.transpose(U.reshape(self.nu, self.N, self.d), (1, 0, 2))
+        return Xk, Uk
+
+    def evaluate_at(self, V, gamma, U, tau_new: np.ndarray):
+        """State and control interpolants at ``tau_new`` (any points in [0, 1])."""
+        Xk, Uk = self.interval_polynomials(V, gamma, U)
+        k = np.clip(np.searchsorted(self.mesh, tau_new, side="right") - 1, 0, self.N - 1)
+        s = (tau_new - self.mesh[k]) / self.h[k]
+        bx, _ = self.rad.state_basis(s)
+        bu = self.rad.control_basis(s)
+        X = np.einsum("nij,nj->in", Xk[k], bx)
+        Uo = np.einsum("nij,nj->in", Uk[k], bu)
+        return X, Uo
+
+    def defect_estimate(self, V, gamma, U) -> np.ndarray:
+        """Estimated local error per interval (scaled states): ``h max |x_poly' - f|`` between
+        the Radau points."""
+        d = self.d
+        pts = np.r_[0.0, self.rad.tau[1:]]
+        s = 0.5 * (pts[:-1] + pts[1:])  # midpoints between consecutive nodes (d points)
+        Xk, Uk = self.interval_polynomials(V, gamma, U)
+        bx, dbx = self.rad.state_basis(s)
+        bu = self.rad.control_basis(s)
+        X = np.einsum("nij,sj->nis", Xk, bx)  # (N, 2, d)
+        dX = np.einsum("nij,sj->nis", Xk, dbx) / self.h[:, None, None]  # per unit tau
+        Uc = np.einsum("nij,sj->nis", Uk, bu)
+        ee = self.e1 + self.de * (self.mesh[:-1, None] + self.h[:, None] * s[None, :])
+        Xf = np.transpose(X, (1, 0, 2)).reshape(2, -1)
+        Uf = np.transpose(Uc, (1, 0, 2)).reshape(self.nu, -1)
+        F = np.asarray(self.fun(ee.reshape(1, -1), Xf, Uf)[0]).reshape(2, self.N, d)
+        res = (np.transpose(dX, (1, 0, 2)) - self.de * F) / self.xs[:, None, None]
+        res = np.abs(res).max(axis=(0, 2)) * self.h
+        return np.where(np.isfinite(res), res, np.inf)
+
+
+# =============================================================================================
+# Initial guesses
+# =============================================================================================
+def _generic_guess(problem, tau: np.ndarray, dip_km: float = 30.0):
+    """A guess from the boundary states only: an altitude dip ``dip_km`` deep, V from the energy
+    (eq. 19), gamma linear between the boundary values, C_L = 0."""
+    mu, rE = problem.earth.mu_km3_s2, problem.earth.radius_km
+    top = problem.atmosphere.top_altitude_km
+    e = problem.e1 + (problem.e2 - problem.e1) * tau
+    h = top - dip_km * np.sin(np.pi * tau)
+    V = np.sqrt(2.0 * mu / (rE + h) - 2.0 * e)
+    gamma = problem.entry.gamma_rad + (problem.exit.gamma_rad - problem.entry.gamma_rad) * tau
+    return V, gamma, np.zeros_like(tau), None
+
+
+def _guess_from(guess, problem, tau: np.ndarray):
+    """V, gamma, C_L (and co-states or None) of a user guess at ``tau`` in [0, 1]."""
+    if isinstance(guess, Solution):
+        tr = guess.trajectory
+    elif isinstance(guess, Mapping):
+        tr = guess
+    else:
+        raise TypeError("initial_guess: must be a Solution or a mapping with e, V, gamma, C_L")
+    try:
+        e = np.asarray(tr["e"], dtype=float)
+        arrays = [np.asarray(tr[k], dtype=float) for k in ("V", "gamma", "C_L")]
+    except KeyError as exc:
+        raise ValueError(f"initial_guess: missing array {exc.args[0]!r}") from None
+    if e.ndim != 1 or e.size < 2 or not np.all(np.diff(e) > 0):
+        raise ValueError("initial_guess: e must be increasing, with at least 2 samples")
+    if any(a.shape != e.shape or not np.all(np.isfinite(a)) for a in arrays):
+        raise ValueError("initial_guess: V, gamma, C_L must be finite and shaped like e")
+    s = (e - e[0]) / (e[-1] - e[0])  # maps a guess of a neighbouring problem onto [e1, e2]
+    V, gamma, C_L = (np.interp(tau, s, a) for a in arrays)
+    p = None
+    if all(k in tr for k in ("p_V", "p_gamma")):
+        P = np.vstack([np.asarray(tr["p_V"], float), np.asarray(tr["p_gamma"], float)])
+        if P.shape == (2, e.size) and np.all(np.isfinite(P)):
+            p = np.vstack([np.interp(tau, s, P[0]), np.interp(tau, s, P[1])])
+    return V, gamma, C_L, p
+
+
+# =============================================================================================
+# The solve
+# =============================================================================================
+_IPOPT_STATUS = {
+    "Solve_Succeeded": Status.SUCCESS,
+    "Solved_To_Acceptable_Level": Status.SUCCESS,
+    "Infeasible_Problem_Detected": Status.INFEASIBLE,
+    "Maximum_Iterations_Exceeded": Status.MAX_ITERATIONS,
+}
+
+
+@dataclass
+class _NLPResult:
+    tr: _Transcription
+    w: np.ndarray
+    lam_g: np.ndarray
+    lam_x: np.ndarray
+    J: float
+    J_ref: float
+    ipopt_status: str
+    nit: int
+    nfev: int
+    wall: float
+    forced_status: Status | None = None
+    infeasible_detail: str = ""
+
+    @property
+    def status(self) -> Status:
+        if self.forced_status is not None:
+            return self.forced_status
+        return _IPOPT_STATUS.get(self.ipopt_status, Status.NLP_FAILED)
+
+    @property
+    def converged(self) -> bool:
+        return self.status == Status.SUCCESS and bool(np.all(np.isfinite(self.w)))
+
+    def arrays(self):
+        V, gamma, U, s = self.tr.unpack(self.w)
+        return V, gamma, self.tr.lift_from_controls(U), U, s
+
+    def costates(self) -> np.ndarray:
+        return self.tr.costates(self.lam_g, self.J_ref)
+
+
+class _DirectSolve:
+    """One run of the direct method (phase 1 with refinement, phase 2 polish, verification)."""
+
+    def __init__(self, opts: Direct, problem, minmax: bool) -> None:
+        self.o, self.problem, self.minmax = opts, problem, bool(minmax)
+        lim = problem.limits
+        self.limits = _Limits(
+            qdot=None if minmax else lim.qdot_max_w_cm2,
+            load=lim.load_max_g,
+            dynamic_pressure=lim.dynamic_pressure_max_kpa,
+            min_altitude=lim.min_altitude_km,
+        )
+        b = problem.cl_bounds
+        lo, hi = (-math.inf, math.inf) if b is None else b
+        self.trust = (math.isinf(lo), math.isinf(hi))
+        self.cl_bounds = (-opts.cl_trust if math.isinf(lo) else lo,
+                          opts.cl_trust if math.isinf(hi) else hi)
+        if self.cl_bounds[0] >= self.cl_bounds[1]:
+            raise ValueError(f"direct: the C_L bounds {b} and cl_trust = {opts.cl_trust:g} leave "
+                             "no admissible lift coefficient")
+        self.nit = 0
+        self.nfev = 0
+        self.min_peak: float | None = None
+        self.weight = _MINMAX_J_WEIGHT
+        self.history: list[dict] = []
+
+    # -- NLP ---------------------------------------------------------------------------------
+    def _transcription(self, mesh, form, q_ref=100.0, free=False, minmax=None,
+                       soft_exit=False) -> _Transcription:
+        """The NLP on ``mesh``; ``free``: without the heating, load and dynamic-pressure limits
+        and with the cost (32) as the objective; ``minmax``: the min-max objective (default: the
+        run's)."""
+        limits = (_Limits(min_altitude=self.limits.min_altitude) if free else self.limits)
+        mm = self.minmax if minmax is None else minmax
+        return _Transcription(self.problem, mesh, self.o.degree, form, self.cl_bounds,
+                              limits, mm and not free and not soft_exit,
+                              self.o.altitude_window_km, q_ref, soft_exit)
+
+    def _ipopt(self, mode: str) -> dict:
+        o = {"print_level": 0, "sb": "yes", "tol": self.o.ipopt_tol, "max_iter": self.o.max_iter,
+             "acceptable_tol": 1e-7, "acceptable_iter": 10, "mu_strategy": "adaptive"}
+        if mode == "warm":
+            o.update(mu_init=1e-4)
+        elif mode == "continue":  # the same NLP with a changed parameter, from its solution
+            o.update(mu_init=1e-6, warm_start_init_point="yes", warm_start_bound_push=1e-8,
+                     warm_start_mult_bound_push=1e-8, warm_start_slack_bound_push=1e-8)
+        elif mode == "start":
+            o.update(max_iter=min(500, self.o.max_iter))
+        elif mode == "polish":
+            o.update(mu_strategy="monotone", mu_init=1e-9, warm_start_init_point="yes",
+                     max_iter=min(200, self.o.max_iter),
+                     warm_start_bound_push=1e-10, warm_start_bound_frac=1e-10,
+                     warm_start_slack_bound_push=1e-10, warm_start_slack_bound_frac=1e-10,
+                     warm_start_mult_bound_push=1e-10, bound_push=1e-10, bound_frac=1e-10)
+        o.update(dict(self.o.ipopt_options))
+        return o
+
+    def _solve(self, tr: _Transcription, w0, J_ref, mode, lam_g0=None, lam_x0=None,
+               weight: float | None = None) -> _NLPResult:
+        weight = self.weight if weight is None else weight
+        solver = tr.blocks.solver(self._ipopt(mode))
+        kw = dict(x0=w0, p=[J_ref, weight], lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
+        if lam_g0 is not None:
+            kw["lam_g0"] = lam_g0
+        if lam_x0 is not None:
+            kw["lam_x0"] = lam_x0
+        t0 = time.perf_counter()
+        out = solver(**kw)
+        wall = time.perf_counter() - t0
+        st = solver.stats()
+        w = np.asarray(out["x"]).ravel()
+        nit = int(st.get("iter_count", 0))
+        nfev = int(st.get("n_call_nlp_f", 0))
+        self.nit += nit
+        self.nfev += nfev
+        J = tr.cost(w, J_ref) if np.all(np.isfinite(w)) else math.nan
+        res = _NLPResult(tr, w, np.asarray(out["lam_g"]).ravel(), np.asarray(out["lam_x"]).ravel(),
+                         J, J_ref, str(st.get("return_status", "unknown")), nit, nfev, wall)
+        self.history.append({"intervals": tr.N, "form": tr.form, "ipopt": res.ipopt_status,
+                             "iterations": nit, "J": J, "wall_s": wall})
+        return res
+
+    # -- phases --------------------------------------------------------------------------------
+    def _first(self, guess) -> _NLPResult:
+        """Phase 1 on the initial mesh.
+
+        1. The problem without the heating, load and dynamic-pressure limits (and with J as the
+           objective), from the user's guess, else from generic guesses of three depths.
+        2. With limits (or the min-max objective), the constrained NLP from that solution: from a
+           generic guess IPOPT needs ~10x more iterations when the limits are imposed at once.
+        3. If a heating-rate limit makes the NLP infeasible, the min-max problem (the lowest peak
+           heating rate) decides: below its value no pass exists (``Status.INFEASIBLE``, with the
+           value in the message); above it, its solution is a feasible start for a second try.
+        """
+        o = self.o
+        mesh = (clustered_mesh(o.mesh) if isinstance(o.mesh, (int, np.integer))
+                else np.asarray(o.mesh, dtype=float))
+        staged = self.minmax or any(v is not None for v in dataclasses.astuple(self.limits)[:3])
+        starts = ([("user", guess)] if guess is not None else []) + [("generic", 30.0)]
+        free = self._transcription(mesh, _HODOGRAPH, free=True)
+        pre = None
+        for kind, item in starts:
+            V, gamma, C_L, p = (_guess_from(item, self.problem, free.tau) if kind == "user"
+                                else _generic_guess(self.problem, free.tau, item))
+            C_L = np.clip(C_L, *self.cl_bounds)
+            w0 = free.pack(V, gamma, C_L[1:])
+            J_ref = _reference_cost(free, w0)
+            lam0 = free.multipliers_from_costates(p, J_ref) if p is not None else None
+            # a start that converges needs < 200 iterations; failing fast leaves the decision to
+            # the reachability problem, which is quick and conclusive
+            res = self._solve(free, w0, J_ref, "start", lam_g0=lam0)
+            if res.converged:
+                pre = res
+                break
+            pre = pre or res
+        if not pre.converged:
+            pre = self._reachability(mesh, free, pre)
+        if not staged or not pre.converged:
+            return pre
+        res = self._constrained(mesh, pre, self.minmax)
+        if res.converged or self.minmax or self.limits.qdot is None:
+            return res
+        peak = self._constrained(mesh, pre, True)
+        if peak.converged and self.o.refine:
+            peak, _, _ = self._refined(peak)
+        if peak.converged:
+            peak = self._lowest_peak(peak)
+        if not peak.converged:
+            return res
+        Vp, gp, Cp, _, _ = peak.arrays()
+        s_star = float(np.max(peak.tr.model.path_quantities(peak.tr.e[1:], Vp[1:], gp[1:], Cp)
+                              ["qdot_w_cm2"]))
+        self.min_peak = s_star
+        if s_star > self.limits.qdot * (1.0 + 1e-6):
+            res.infeasible_detail = (
+                f"the lowest peak heating rate of any admissible pass is {s_star:.6g} W/cm^2 "
+                f"(the min-max problem, on {peak.tr.N} intervals), above the limit "
+                f"{self.limits.qdot:g} W/cm^2")
+            res.forced_status = Status.INFEASIBLE
+            return res
+        return self._constrained(peak.tr.mesh, peak, False)
+
+    def _reachability(self, mesh, free: _Transcription, failed: _NLPResult) -> _NLPResult:
+        """The exit state nearest to the required one that an admissible pass can reach.
+
+        Solved when the NLP fails from the generic guesses: if the nearest exit state misses,
+        no pass exists (``Status.INFEASIBLE``, with the reachable state in the message);
+        otherwise that pass is a feasible start for the NLP.
+        """
+        reach = self._transcription(mesh, _HODOGRAPH, free=True, soft_exit=True)
+        V, gamma, C_L, _ = _generic_guess(self.problem, reach.tau, 30.0)
+        w0 = reach.pack(V, gamma, C_L[1:])
+        res = self._solve(reach, w0, 1.0, "cold")
+        if not res.converged:
+            return failed
+        Vr, gr, Cr, _, _ = res.arrays()
+        pr = self.problem
+        miss = math.hypot((Vr[-1] - pr.exit.speed_km_s) / reach.xs[0],
+                          (gr[-1] - pr.exit.gamma_rad) / reach.xs[1])
+        if miss > _REACH_TOL:
+            mu = pr.earth.mu_km3_s2
+            h2 = 2.0 * mu / (Vr[-1] ** 2 + 2.0 * pr.e2) - pr.earth.radius_km
+            res.forced_status = Status.INFEASIBLE
+            res.infeasible_detail = (
+                f"no admissible pass reaches the exit state ({pr.exit.speed_km_s:g} km/s, "
+                f"{pr.exit.gamma_rad:g} rad): when the energy has fallen to the exit value the "
+                f"nearest pass is at altitude {h2:.4g} km (top {pr.atmosphere.top_altitude_km:g}"
+                f" km), {Vr[-1]:.6g} km/s, {gr[-1]:.4g} rad (reachability problem on "
+                f"{reach.N} intervals)")
+            if any(self.trust):
+                res.infeasible_detail += (
+                    f"; the problem has no C_L bounds and the direct method searched "
+                    f"{self.cl_bounds[0]:g} <= C_L <= {self.cl_bounds[1]:g} (cl_trust)")
+            return res
+        w0 = free.pack(Vr, gr, Cr)
+        J_ref = _reference_cost(free, w0)
+        return self._solve(free, w0, J_ref, "cold")
+
+    def _constrained(self, mesh, start: _NLPResult, minmax: bool) -> _NLPResult:
+        """The NLP with the limits (and the min-max objective if ``minmax``) from ``start``, on
+        ``mesh`` (``start``'s)."""
+        V, gamma, C_L, _, s = start.arrays()
+        q_ref = 100.0
+        if minmax:
+            q_ref = max(float(np.max(start.tr.model.path_quantities(
+                start.tr.e[1:], V[1:], gamma[1:], C_L)["qdot_w_cm2"])), 1e-6)
+        tr = self._transcription(mesh, _HODOGRAPH, q_ref, minmax=minmax)
+        w0 = tr.pack(V, gamma, C_L, s=1.0 if s is None else s)
+        return self._solve(tr, w0, _next_reference(start), "cold")
+
+    def _refined(self, prev: _NLPResult) -> tuple[_NLPResult, bool, str]:
+        """Refine until J settles; returns (last result, converged mesh, note)."""
+        o = self.o
+        res = prev
+        for _ in range(o.max_refinements):
+            tr = res.tr
+            V, gamma, C_L, U, s = res.arrays()
+            err = tr.defect_estimate(V, gamma, U)
+            dC = np.abs(np.diff(np.c_[_extrapolate_first(tr, C_L), C_L.reshape(tr.N, tr.d)],
+                                axis=1)).max(axis=1)
+            flag_err = err > o.defect_tol
+            flag_du = (dC > o.control_change) | (_junctions(res) & (tr.h > _JUNCTION_LENGTH))
+            if not (flag_err.any() or flag_du.any()):
+                return res, True, "no interval to refine"
+            pieces = np.ones(tr.N, dtype=int)
+            ratio = np.where(flag_err, err / o.defect_tol, 1.0)
+            pieces = np.where(flag_err, np.clip(np.ceil(ratio ** (1.0 / (tr.d + 1))), 2, 4),
+                              pieces)
+            pieces = np.where(flag_du & (pieces < 2), 2, pieces).astype(int)
+            if int(pieces.sum()) > o.max_intervals:
+                return res, False, f"mesh limit {o.max_intervals} intervals"
+            mesh = _split(tr.mesh, pieces)
+            new = self._transcription(mesh, tr.form, tr.q_ref, minmax=tr.minmax)
+            X, Uo = tr.evaluate_at(V, gamma, U, new.tau[1:])
+            p = _interp_costates(tr, res.costates(), new.tau)
+            w0 = np.r_[np.vstack([np.r_[V[0], X[0]], np.r_[gamma[0], X[1]]]).__truediv__(
+                new.xs[:, None]).ravel(order="F"), Uo.ravel(order="F"),
+                [s] if tr.minmax else []]
+            w0 = np.clip(w0, new.lbw, new.ubw)
+            J_ref = _next_reference(res)
+            lam0 = new.multipliers_from_costates(p, J_ref)
+            nxt = self._solve(new, w0, J_ref, "warm", lam_g0=lam0)
+            if not nxt.converged:
+                return nxt, False, f"NLP on {new.N} intervals: {nxt.ipopt_status}"
+            change = abs(nxt.J - res.J) / max(abs(nxt.J), 1e-300)
+            if tr.minmax:
+                change = abs(nxt.arrays()[4] - s) / max(abs(s), 1e-300)
+            res = nxt
+            V, gamma, _, U, _ = res.arrays()
+            settled = (change < o.tol
+                       and not (res.tr.defect_estimate(V, gamma, U) > 10 * o.defect_tol).any()
+                       and not (_junctions(res) & (res.tr.h > _JUNCTION_LENGTH)).any())
+            if settled:
+                return res, True, f"relative change of the objective {change:.2g}"
+        return res, False, f"{o.max_refinements} refinements without meeting tol"
+
+    def _polish(self, res: _NLPResult) -> _NLPResult | None:
+        """The lift form on the final mesh, from the hodograph solution.
+
+        Each C_L is confined to +-``_POLISH_STEP`` around its hodograph value (a trust region that
+        keeps IPOPT from parking a point at a spurious minimiser of H); the polished solution is
+        accepted only if no trust bound is active and J moved by less than 1e-6 (relative).
+        """
+        tr = res.tr
+        V, gamma, C_L, _, s = res.arrays()
+        lift = self._transcription(tr.mesh, _LIFT, tr.q_ref, minmax=tr.minmax)
+        C0 = np.clip(C_L, *self.cl_bounds)
+        lo = np.maximum(C0 - _POLISH_STEP, self.cl_bounds[0])
+        hi = np.minimum(C0 + _POLISH_STEP, self.cl_bounds[1])
+        sl = slice(lift.nx, lift.nx + lift.M)
+        lift.lbw[sl], lift.ubw[sl] = lo, hi
+        w0 = lift.pack(V, gamma, C0, s=s)
+        lam0 = np.zeros(lift.ng)
+        # carry the defect, path and boundary multipliers over (same row order within a block)
+        old = res.lam_g[: tr.N * tr.nc].reshape(tr.N, tr.nc)
+        blk = lam0[: lift.N * lift.nc].reshape(lift.N, lift.nc)
+        blk[:, : tr.n_defect] = old[:, : tr.n_defect]
+        for key, (a, b) in lift.rows_of.items():
+            a0, b0 = tr.rows_of[key]
+            blk[:, a:b] = old[:, a0:b0]
+        lam0[lift.N * lift.nc:] = res.lam_g[tr.N * tr.nc:]
+        pol = self._solve(lift, w0, res.J_ref, "polish", lam_g0=lam0)
+        if not pol.converged:
+            return None
+        C_p = pol.arrays()[2]
+        inner_lo = (lo > self.cl_bounds[0]) & (C_p <= lo + 1e-9)
+        inner_hi = (hi < self.cl_bounds[1]) & (C_p >= hi - 1e-9)
+        if inner_lo.any() or inner_hi.any():
+            return None
+        if tr.minmax:
+            if abs(pol.arrays()[4] - s) > 1e-6 * abs(s):
+                return None
+        elif abs(pol.J - res.J) > 1e-6 * abs(res.J):
+            return None
+        return pol
+
+    def _lowest_peak(self, res: _NLPResult) -> _NLPResult:
+        """Continue the min-max solution in the weight of J towards 0 on its mesh.
+
+        With the weight w the solution sits where the trade-off curve J*(peak) has the slope
+        ``-J_ref / (w Q_ref)``.  Where J*(peak) is steep near the lowest peak (c2bar = 1 without
+        C_L bounds: J rises by ~30 per W/cm^2) w = 1e-2 over-estimates the lowest peak by ~1e-4
+        (relative); the peak settles to 1e-8 by w = 1e-5.  Where the lowest peak is a corner of
+        J*(peak) (with C_L in [-1, 1] the J-optimal pass already has it) every w gives it.  The
+        pass returned is the one of largest w whose peak is within 1e-7 of the settled value:
+        smaller weights leave the rest of the pass loosely determined.
+        """
+        path = [(self.weight, res)]
+        for w in _MINMAX_CONTINUATION:
+            nxt = self._solve(res.tr, res.w, res.J_ref, "continue", lam_g0=res.lam_g,
+                              lam_x0=res.lam_x, weight=w)
+            if not nxt.converged:
+                break
+            path.append((w, nxt))
+            s_old, s_new = res.arrays()[4], nxt.arrays()[4]
+            res = nxt
+            if abs(s_new - s_old) <= 1e-8 * abs(s_new):
+                break
+        s_final = path[-1][1].arrays()[4]
+        for w, r in path:
+            if abs(r.arrays()[4] - s_final) <= 1e-7 * abs(s_final):
+                self.weight = w
+                return r
+        return res  # pragma: no cover - the last entry always qualifies
+
+    # -- driver --------------------------------------------------------------------------------
+    def run(self, guess) -> Solution:
+        started = time.perf_counter()
+        res = self._first(guess)
+        mesh_ok, note = False, "not refined"
+        if res.converged:
+            if self.o.refine:
+                res, mesh_ok, note = self._refined(res)
+            else:
+                mesh_ok, note = True, "refinement off"
+        if res.converged and self.minmax:
+            res = self._lowest_peak(res)
+        hodograph = res
+        if res.converged and self.o.polish:
+            pol = self._polish(res)
+            if pol is not None:
+                res = pol
+            else:
+                note += "; the lift-form polish was rejected, the hodograph result is kept"
+        return _assemble(self, res, hodograph, mesh_ok, note, started)
+
+
+#: junction intervals (where a bound or limit becomes active) are split down to this length (tau)
+_JUNCTION_LENGTH = 1e-3
+
+
+def _junctions(res: _NLPResult) -> np.ndarray:
+    """Intervals (N,) next to a change of the active set (a C_L bound or a path limit becoming
+    active or inactive between consecutive Radau points, within an interval or across a mesh
+    point): the control has a corner there, which the NLP otherwise moves to the nearest mesh
+    point."""
+    tr = res.tr
+    V, gamma, C_L, U, _ = res.arrays()
+    lo, hi = tr.cl_bounds
+    act = [np.abs(C_L - lo) <= _ACTIVE_CL * max(1.0, abs(lo)),
+           np.abs(C_L - hi) <= _ACTIVE_CL * max(1.0, abs(hi))]
+    X = np.vstack([V, gamma])[:, 1:]
+    Q, Ln, Qd = (np.asarray(v).ravel() for v in tr.path(tr.e[None, 1:], X, U))
+    for val, lim in ((Q, tr.limits.qdot), (Ln, tr.limits.load), (Qd, tr.limits.dynamic_pressure)):
+        if lim is not None:
+            act.append(val >= lim * (1.0 - _ACTIVE))
+    if tr.minmax:
+        act.append(Q >= float(np.max(Q)) * (1.0 - _ACTIVE))
+    return _transition_intervals(act, tr.N, tr.d)
+
+
+def _transition_intervals(active: list[np.ndarray], N: int, d: int) -> np.ndarray:
+    """Intervals holding either point of a pair of consecutive points (M = N d, in order) whose
+    activity differs."""
+    out = np.zeros(N, dtype=bool)
+    for a in active:
+        change = np.flatnonzero(a[1:] != a[:-1])
+        out[change // d] = True
+        out[(change + 1) // d] = True
+    return out
+
+
+def _next_reference(res: _NLPResult) -> float:
+    """The cost scale of the next NLP: the J of a solved one (a guess's J can be 30x off)."""
+    return float(min(max(abs(res.J), 1e-6), 1e6)) if math.isfinite(res.J) else res.J_ref
+
+
+def _reference_cost(tr: _Transcription, w0: np.ndarray) -> float:
+    J = tr.cost(w0, 1.0)
+    return float(min(max(abs(J), 1e-6), 1e6)) if math.isfinite(J) else 1.0
+
+
+def _extrapolate_first(tr: _Transcription, C_L: np.ndarray) -> np.ndarray:
+    """C_L at the start of every interval, from its control interpolant."""
+    b0 = tr.rad.control_basis(np.array([0.0]))[0]
+    return C_L.reshape(tr.N, tr.d) @ b0
+
+
+def _split(mesh: np.ndarray, pieces: np.ndarray) -> np.ndarray:
+    out = [mesh[:1]]
+    for a, b, n in zip(mesh[:-1], mesh[1:], pieces):
+        out.append(np.linspace(a, b, int(n) + 1)[1:])
+    return np.concatenate(out)
+
+
+def _interp_costates(tr: _Transcription, p: np.ndarray, tau_new: np.ndarray) -> np.ndarray:
+    return np.vstack([np.interp(tau_new, tr.tau, p[i]) for i in range(2)])
+
+
+# =============================================================================================
+# Post-processing: trajectory, constraints, verification, status
+# =============================================================================================
+def _runs(mask: np.ndarray, e: np.ndarray) -> list[list[float]]:
+    """Contiguous runs of True in ``mask`` as ``[[e_a, e_b], ...]``."""
+    out, start = [], None
+    for i, m in enumerate(mask):
+        if m and start is None:
+            start = i
+        if not m and start is not None:
+            out.append([float(e[start]), float(e[i - 1])])
+            start = None
+    if start is not None:
+        out.append([float(e[start]), float(e[len(mask) - 1])])
+    return out
+
+
+#: relative closeness to a path limit, and closeness of C_L to a bound, that count as active.  An
+#: interior point leaves a slack mu/z at a constraint; where the multiplier z is small (the ends of
+#: an arc, which the constraint leaves tangentially) that is 1e-5..1e-4, so smaller tolerances
+#: break one arc into many.
+_ACTIVE = 1e-4
+_ACTIVE_CL = 1e-3
+
+
+def _constraint_report(run: _DirectSolve, traj: dict, s_peak: float | None) -> list[dict]:
+    lim = run.problem.limits
+    e = traj["e"]
+    rows = []
+
+    def upper(name, limit, unit, values):
+        act = values >= limit * (1.0 - _ACTIVE)
+        act[0] = act[0] and False  # the entry state is given, not constrained
+        rows.append({"name": name, "limit": float(limit), "unit": unit,
+                     "active_e_ranges": _runs(act, e), "max_value": float(np.max(values))})
+
+    if s_peak is not None:
+        upper("qdot_max", s_peak, "W/cm^2", traj["qdot_w_cm2"])
+    elif lim.qdot_max_w_cm2 is not None:
+        upper("qdot_max", lim.qdot_max_w_cm2, "W/cm^2", traj["qdot_w_cm2"])
+    if lim.load_max_g is not None:
+        upper("load_max", lim.load_max_g, "g", traj["load_g"])
+    if lim.dynamic_pressure_max_kpa is not None:
+        upper("dynamic_pressure_max", lim.dynamic_pressure_max_kpa, "kPa",
+              traj["dynamic_pressure_kpa"])
+    if lim.min_altitude_km is not None:
+        h = traj["altitude_km"]
+        act = h <= lim.min_altitude_km + _ACTIVE * max(abs(lim.min_altitude_km), 1.0)
+        rows.append({"name": "min_altitude", "limit": float(lim.min_altitude_km), "unit": "km",
+                     "active_e_ranges": _runs(act, e), "min_value": float(np.min(h)),
+                     "max_value": float(np.max(h))})
+    b = run.problem.cl_bounds
+    C = traj["C_L"][1:]
+    ec = e[1:]
+    if b is not None:
+        for name, bound, side in (("C_L_min", b[0], -1.0), ("C_L_max", b[1], 1.0)):
+            if math.isfinite(bound):
+                act = side * (C - bound) >= -_ACTIVE_CL * max(1.0, abs(bound))
+                rows.append({"name": name, "limit": float(bound), "unit": "",
+                             "active_e_ranges": _runs(act, ec),
+                             "max_value": float(np.max(C) if side > 0 else np.min(C))})
+    return rows
+
+
+def _time_quadrature(tr: _Transcription, dt_de: np.ndarray) -> np.ndarray:
+    """t (M+1,) at e1 and the Radau points, by the Radau integration matrix on each interval."""
+    vals = dt_de[1:].reshape(tr.N, tr.d)
+    inc = (vals @ tr.rad.A.T) * (tr.h * tr.de)[:, None]  # (N, d): int from interval start
+    starts = np.r_[0.0, np.cumsum(inc[:, -1])[:-1]]
+    return np.r_[0.0, (starts[:, None] + inc).ravel()]
+
+
+class CollocationSchedule:
+    """C_L as the collocation represents it: on each mesh interval the polynomial of degree
+    ``d - 1`` through the values at its Radau points, clipped to the C_L bounds.
+
+    This is the control the NLP was solved for; flying it reproduces the collocation solution to
+    the accuracy of the transcription (a cubic spline through the same values rings at the
+    corners of bound arcs and misses the exit speed by ~1e-4 km/s).  Call it with an energy (or
+    array of energies), like an :class:`~aeroassist.dynamics.time_domain.EnergySchedule`.
+
+    Parameters
+    ----------
+    x_mesh : array (N+1,)
+        Mesh points in the independent variable (e, km^2/s^2; or t, s).
+    values : array (N, d)
+        C_L at the Radau points of each interval.
+    degree : int
+        Radau points per interval (d).
+    bounds : (float, float) or None
+    """
+
+    def __init__(self, x_mesh, values, degree: int, bounds=None) -> None:
+        self.x = np.asarray(x_mesh, dtype=float)
+        self.values = np.asarray(values, dtype=float).reshape(self.x.size - 1, int(degree))
+        self.rad = _Radau(int(degree))
+        self.bounds = bounds
+
+    def __call__(self, x):
+        xa = np.clip(np.asarray(x, dtype=float), self.x[0], self.x[-1])
+        k = np.clip(np.searchsorted(self.x, xa, side="right") - 1, 0, self.x.size - 2)
+        s = (xa - self.x[k]) / (self.x[k + 1] - self.x[k])
+        basis = self.rad.control_basis(np.atleast_1d(s))
+        c = np.einsum("nj,nj->n", basis, np.atleast_2d(self.values[k]))
+        if self.bounds is not None:
+            c = np.clip(c, *self.bounds)
+        return c.reshape(np.shape(x)) if np.ndim(x) else float(c[0])
+
+
+def verify_schedule(problem, sched, flight_time_s: float,
+                    tolerances: VerificationTolerances = VerificationTolerances()) -> dict:
+    """Fly ``sched`` = C_L(e) in the time domain (planar (7)-(9), from the entry state) and
+    measure the exit misses and the path limits of ``problem`` along the flight.
+
+    Returns a dict: ``exit_V_error`` (km/s), ``exit_gamma_error`` (rad) and
+    ``exit_radius_error_km`` at the energy e2 (or at the end of the flight if it never reaches
+    e2), ``path_violation`` (relative excess per limit, on a 0.1 s resampling), ``passed`` and
+    ``failures``.
+    """
+    pr = problem
+    tol = tolerances
+    T = float(flight_time_s)
+    sim = simulate(pr, sched, t_max=max(3000.0, 3.0 * T), rtol=1e-11, atol=1e-12,
+                   max_step=2.0, dense=True)
+    out: dict[str, Any] = {"time_domain_status": sim.status,
+                           "time_domain_flight_time_s": sim.flight_time_s,
+                           "control_interpolation": type(sched).__name__}
+    e2 = pr.e2
+    if sim.e[-1] >= e2 and sim.e[0] < e2:  # the state where e reaches e2
+        i = int(np.argmax(sim.e >= e2))
+        sol = sim.extra["sol"]
+        from scipy.optimize import brentq
+
+        mu = pr.earth.mu_km3_s2
+
+        def de(t):
+            y = sol(t)
+            return mu / y[0] - 0.5 * y[1] ** 2 - e2
+
+        t_star = brentq(de, sim.t[max(i - 1, 0)], sim.t[i], xtol=1e-12) if i > 0 else sim.t[0]
+        r2, V2, g2 = sol(t_star)[:3]
+    else:
+        r2, V2, g2 = sim.exit_state
+    out["exit_V_error"] = float(V2 - pr.exit.speed_km_s)
+    out["exit_gamma_error"] = float(g2 - pr.exit.gamma_rad)
+    out["exit_radius_error_km"] = float(r2 - pr.top_radius_km)
+    # path limits on a fine resampling of the re-integration
+    tt = np.linspace(sim.t[0], sim.t[-1], max(2000, int(sim.flight_time_s / 0.1)))
+    Y = sim.extra["sol"](tt)
+    from ..dynamics.time_domain import time_functions
+
+    fns = time_functions(pr)
+    C = np.asarray(sched(pr.earth.mu_km3_s2 / Y[0] - 0.5 * Y[1] ** 2), dtype=float)
+    _, hh, qd, ld, qq, _ = (np.asarray(v).ravel() for v in fns.path(Y[0][None, :],
+                                                                     Y[1][None, :], C[None, :]))
+    lim = pr.limits
+    viol = {}
+    if lim.qdot_max_w_cm2 is not None:
+        viol["qdot_max"] = float(np.max(qd) / lim.qdot_max_w_cm2 - 1.0)
+    if lim.load_max_g is not None:
+        viol["load_max"] = float(np.max(ld) / lim.load_max_g - 1.0)
+    if lim.dynamic_pressure_max_kpa is not None:
+        viol["dynamic_pressure_max"] = float(np.max(qq) / lim.dynamic_pressure_max_kpa - 1.0)
+    if lim.min_altitude_km is not None:
+        viol["min_altitude"] = float((lim.min_altitude_km - np.min(hh))
+                                     / max(lim.min_altitude_km, 1.0))
+    out["path_violation"] = viol
+    out["max_path_violation"] = max([0.0, *viol.values()])
+    out["time_domain_peak_qdot_w_cm2"] = float(np.max(qd))
+    out["time_domain_peak_load_g"] = float(np.max(ld))
+    out["tolerances"] = {"exit_V_km_s": tol.exit_V_km_s, "exit_gamma_rad": tol.exit_gamma_rad,
+                         "path_relative": tol.path_relative}
+    bad = []
+    if sim.status != "exit" and not sim.e[-1] >= e2:
+        bad.append(f"the re-integration ended by {sim.status} before e2")
+    if not abs(out["exit_V_error"]) <= tol.exit_V_km_s:
+        bad.append(f"exit V error {out['exit_V_error']:.3g} km/s")
+    if not abs(out["exit_gamma_error"]) <= tol.exit_gamma_rad:
+        bad.append(f"exit gamma error {out['exit_gamma_error']:.3g} rad")
+    if not out["max_path_violation"] <= tol.path_relative:
+        worst = max(viol, key=viol.get)
+        bad.append(f"{worst} exceeded by {100 * viol[worst]:.2g} % on the re-integration")
+    out["passed"] = not bad
+    out["failures"] = bad
+    return out
+
+
+def _infeasibility_detail(run: _DirectSolve, res: _NLPResult) -> str:
+    tr = res.tr
+    g = np.asarray(tr.blocks.fg(res.w, [res.J_ref, 0.0])[1]).ravel()
+    viol = np.maximum(tr.lbg - g, 0.0) + np.maximum(g - tr.ubg, 0.0)
+    blk = viol[: tr.N * tr.nc].reshape(tr.N, tr.nc)
+    parts = {"dynamics/boundary states": max(float(blk[:, : tr.n_defect].max(initial=0.0)),
+                                             float(viol[tr.N * tr.nc:].max(initial=0.0)))}
+    names = {"qdot": "heating-rate limit", "load": "load-factor limit",
+             "dynamic_pressure": "dynamic-pressure limit"}
+    for key, (a, b) in tr.rows_of.items():
+        parts[names.get(key, key)] = float(blk[:, a:b].max(initial=0.0))
+    worst = max(parts, key=parts.get)
+    lim = run.problem.limits
+    txt = (f"IPOPT converged to a point of minimal infeasibility on {tr.N} intervals; the "
+           f"largest violation is of the {worst} ({parts[worst]:.3g}, scaled)")
+    if lim.qdot_max_w_cm2 is not None and not run.minmax:
+        txt += f"; requested heating-rate limit {lim.qdot_max_w_cm2:g} W/cm^2"
+    return txt
+
+
+def _assemble(run: _DirectSolve, res: _NLPResult, hodograph: _NLPResult, mesh_ok: bool,
+              note: str, started: float) -> Solution:
+    pr = run.problem
+    tr = res.tr
+    model = tr.model
+    V, gamma, C_L, U, s = res.arrays()
+    C0 = float(_extrapolate_first(tr, C_L)[0])
+    C_full = np.r_[np.clip(C0, *run.cl_bounds), C_L]
+    finite = bool(np.all(np.isfinite(np.r_[V, gamma, C_full])))
+    pq = (model.path_quantities(tr.e, V, gamma, C_full) if finite
+          else {k: np.full(tr.e.shape, np.nan) for k in model.path_names})
+    p = res.costates()
+    t = _time_quadrature(tr, pq["dt_de"]) if finite else np.full(tr.e.shape, np.nan)
+    traj = {"e": tr.e.copy(), "t": t, "V": V, "gamma": gamma, "C_L": C_full, "p_V": p[0],
+            "p_gamma": p[1], "altitude_km": pq["altitude_km"], "qdot_w_cm2": pq["qdot_w_cm2"],
+            "load_g": pq["load_g"], "dynamic_pressure_kpa": pq["dynamic_pressure_kpa"]}
+    s_peak = s * tr.q_ref if (run.minmax and s is not None) else None
+    if run.minmax and finite:
+        s_peak = float(np.max(pq["qdot_w_cm2"][1:]))
+    constraints = _constraint_report(run, traj, s_peak) if finite else []
+    # relaxation gap of phase 1 (0 when every point is on the drag polar)
+    Uh = hodograph.arrays()[3]
+    slack = (float(np.max(1.0 - (2.0 * Uh[0] - 1.0) ** 2 - Uh[1] ** 2))
+             if hodograph.tr.form == _HODOGRAPH else 0.0)
+    g = (np.asarray(tr.blocks.fg(res.w, [res.J_ref, 0.0])[1]).ravel() if finite
+         else np.full(tr.ng, np.nan))
+    blk = g[: tr.N * tr.nc].reshape(tr.N, tr.nc)
+    residuals = {
+        "max_defect": float(np.max(np.abs(blk[:, : tr.n_defect]))) if finite else math.nan,
+        "boundary": float(np.max(np.abs(g[tr.N * tr.nc:] - tr.lbg[tr.N * tr.nc:])))
+        if finite else math.nan,
+        "max_defect_estimate": float(np.max(tr.defect_estimate(V, gamma, U))) if finite
+        else math.nan,
+    }
+    if len(run.history) >= 2:
+        Js = [h["J"] for h in run.history if h["form"] == _HODOGRAPH]
+        if len(Js) >= 2:
+            residuals["J_change"] = abs(Js[-1] - Js[-2]) / max(abs(Js[-1]), 1e-300)
+    # trust bound (problems without C_L bounds): must be inactive
+    trust_hit = []
+    for side, active in ((0, run.trust[0]), (1, run.trust[1])):
+        if active and finite:
+            b = run.cl_bounds[side]
+            hit = np.abs(C_L - b) <= 1e-4 * abs(b)
+            if hit.any():
+                trust_hit += _runs(hit, tr.e[1:])
+    extra: dict[str, Any] = {
+        "constraints": constraints,
+        "mesh": {"intervals": tr.N, "degree": tr.d, "points": int(tr.M + 1),
+                 "tau": tr.mesh.tolist(), "e": (tr.e1 + tr.de * tr.mesh).tolist(),
+                 "converged": mesh_ok, "note": note},
+        "history": run.history,
+        "ipopt_status": res.ipopt_status,
+        "form": tr.form,
+        "relaxation_gap": slack,
+        "cl_bounds_used": list(run.cl_bounds),
+        "cl_trust_bound": run.o.cl_trust if any(run.trust) else None,
+        "costate_estimate": "NLP multipliers (Radau defects; p(e1) from the entry condition)",
+    }
+    if run.minmax:
+        extra["min_peak_qdot_w_cm2"] = s_peak
+        extra["objective"] = "minimize peak heating rate"
+    verification: dict[str, Any] = {}
+    detail = ""
+    if not res.converged:
+        status = res.status
+        if status == Status.INFEASIBLE:
+            detail = res.infeasible_detail or _infeasibility_detail(run, res)
+        else:
+            detail = f"IPOPT: {res.ipopt_status} on {tr.N} intervals"
+    elif trust_hit:
+        status = Status.DEGENERATE_CONTROL
+        rng = ", ".join(f"[{a:.4f}, {b:.4f}]" for a, b in trust_hit[:4])
+        detail = (f"without C_L bounds the direct method limits |C_L| to {run.o.cl_trust:g}, and "
+                  f"that limit is active on e in {rng}: the pass has no finite minimiser near "
+                  f"this one; impose C_L bounds (or raise cl_trust)")
+    elif not mesh_ok:
+        status = Status.MESH_LIMIT
+        detail = note
+    else:
+        status = Status.SUCCESS
+    if finite:
+        extra["control_of_e"] = CollocationSchedule(tr.e1 + tr.de * tr.mesh,
+                                                    C_L.reshape(tr.N, tr.d), tr.d, pr.cl_bounds)
+    if finite and res.converged and run.o.verify:
+        verification = verify_schedule(pr, extra["control_of_e"], float(traj["t"][-1]),
+                                       run.o.tolerances)
+        if status == Status.SUCCESS and not verification["passed"]:
+            status = Status.VERIFICATION_FAILED
+            detail = "; ".join(verification["failures"])
+    success = status == Status.SUCCESS
+    if success:
+        detail = (f"{tr.N} intervals of degree {tr.d}, {note}")
+    J = res.J if finite else math.nan
+    return Solution(
+        success=success, status=status, message=message_for(status, detail), method="direct",
+        nit=run.nit, nfev=run.nfev, residuals=residuals, cost=float(J), trajectory=traj,
+        verification=verification, problem=pr, p0=p[:, 0].copy(),
+        solve_time_s=time.perf_counter() - started, extra=extra,
+    )
+
+
+# =============================================================================================
+# Command-line options (the CLI owns argv; these only declare and read the direct method's)
+# =============================================================================================
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number > 0")
+    return v
+
+
+def _nonnegative(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number >= 0")
+    return v
+
+
+def _count(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 1")
+    return v
+
+
+def add_direct_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the direct method's options on ``parser`` (``aeroassist solve``).
+
+    ``--qdot-max``, ``--load-max``, ``--dynamic-pressure-max``, ``--min-altitude`` set the path
+    limits (overriding the config's [limits]); ``--minimize-peak-qdot`` solves the min-max
+    problem; ``--direct-mesh`` and ``--direct-degree`` set the initial mesh.
+    """
+    g = parser.add_argument_group("direct method (--method direct)")
+    g.add_argument("--qdot-max", metavar="X", type=_positive, default=None,
+                   help="heating-rate limit Qdot <= X, W/cm^2")
+    g.add_argument("--load-max", metavar="X", type=_positive, default=None,
+                   help="load-factor limit sqrt(L^2 + D^2)/(m g0) <= X, g (g0 = 9.80665 m/s^2)")
+    g.add_argument("--dynamic-pressure-max", metavar="X", type=_positive, default=None,
+                   help="dynamic-pressure limit, kPa")
+    g.add_argument("--min-altitude", metavar="X", type=_nonnegative, default=None,
+                   help="lowest admissible altitude, km")
+    g.add_argument("--minimize-peak-qdot", action="store_true",
+                   help="find the lowest peak heating rate of any admissible pass (min-max)")
+    g.add_argument("--direct-mesh", metavar="N", type=_count, default=None,
+                   help="initial mesh intervals of the direct method (default 30)")
+    g.add_argument("--direct-degree", metavar="D", type=_count, default=None,
+                   help="Radau points per interval (default 5)")
+
+
+def direct_from_args(problem, args: argparse.Namespace):
+    """``(problem, kwargs)`` for :func:`solve_direct` from the options of
+    :func:`add_direct_arguments`: the problem with the command-line limits applied, and the
+    keyword arguments (``minimize_peak_qdot``, ``mesh``, ``degree``)."""
+    lim = problem.limits
+    changes = {}
+    for opt, field_name in (("qdot_max", "qdot_max_w_cm2"), ("load_max", "load_max_g"),
+                            ("dynamic_pressure_max", "dynamic_pressure_max_kpa"),
+                            ("min_altitude", "min_altitude_km")):
+        v = getattr(args, opt, None)
+        if v is not None:
+            changes[field_name] = v
+    if changes:
+        problem = problem.replace(limits=dataclasses.replace(lim, **changes))
+    kwargs: dict[str, Any] = {"minimize_peak_qdot": bool(getattr(args, "minimize_peak_qdot",
+                                                                 False))}
+    if getattr(args, "direct_mesh", None) is not None:
+        kwargs["mesh"] = int(args.direct_mesh)
+    if getattr(args, "direct_degree", None) is not None:
+        kwargs["degree"] = int(args.direct_degree)
+    return problem, kwargs
