@@ -1,0 +1,675 @@
+"""The study's report: ``report.html``, ``summary.json``, one CSV per trajectory, the figures.
+
+:func:`write_study` is the one writer; it takes an explicit output folder and writes
+
+* ``summary.json`` -- :func:`aeroassist.study.study_summary` plus the problem's parameters and
+  the names of the files written;
+* ``report.html`` -- self-contained (the figures are embedded as base64 PNG), rendered from the
+  *same* dictionary as ``summary.json``: every number in a table carries ``data-key`` (its path
+  in ``summary.json``) and ``data-value`` (its exact value), and its text is that value in the
+  table's format, so the two cannot disagree;
+* ``trajectories/<case>_<method>.csv`` -- each successful solution's samples;
+* ``figures/*.png`` and ``*.svg`` -- per case (indirect and direct together) against time, against
+  energy, and altitude against speed; and the same three as overlays per group of cases.
+
+Failed solves appear as failed, with their messages; they get no CSV and no figure.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import dataclasses
+import html
+import io
+import json
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import plots
+from .study import GROUPS, NUMBER_FIELDS, CaseResult, StudyResult, study_summary
+
+__all__ = [
+    "CSV_COLUMNS",
+    "FORMATS",
+    "StudyFiles",
+    "figure_specs",
+    "problem_parameters",
+    "render_html",
+    "write_solution_csv",
+    "write_study",
+]
+
+#: The columns of a trajectory CSV: (column name, trajectory key, scale).
+CSV_COLUMNS: tuple[tuple[str, str, float], ...] = (
+    ("e_km2_s2", "e", 1.0),
+    ("t_s", "t", 1.0),
+    ("V_km_s", "V", 1.0),
+    ("gamma_rad", "gamma", 1.0),
+    ("gamma_deg", "gamma", 180.0 / math.pi),
+    ("C_L", "C_L", 1.0),
+    ("p_V", "p_V", 1.0),
+    ("p_gamma", "p_gamma", 1.0),
+    ("altitude_km", "altitude_km", 1.0),
+    ("qdot_w_cm2", "qdot_w_cm2", 1.0),
+    ("load_g", "load_g", 1.0),
+    ("dynamic_pressure_kpa", "dynamic_pressure_kpa", 1.0),
+)
+
+#: How each number of a case's table is shown (a format spec for ``format(value, spec)``).
+FORMATS: dict[str, str] = {
+    "J": ".6f",
+    "flight_time_s": ".2f",
+    "min_altitude_km": ".3f",
+    "peak_qdot_w_cm2": ".3f",
+    "peak_load_g": ".3f",
+    "max_gamma_deg": ".4f",
+    "C_L_min": ".4f",
+    "C_L_max": ".4f",
+    "delta_v1_km_s": ".5f",
+    "delta_v2_km_s": ".5f",
+    "aeroassisted_total_km_s": ".5f",
+    "hohmann_total_km_s": ".5f",
+    "saving_km_s": ".5f",
+    "iterations": "d",
+    "solve_time_s": ".2f",
+    "exit_V_error_km_s": ".2e",
+    "exit_gamma_error_rad": ".2e",
+    "dH_de_error": ".2e",
+    "max_path_violation": ".2e",
+    "qdot_max_w_cm2": ".3f",
+    "min_peak_qdot_w_cm2": ".3f",
+    # the cross-check
+    "J_indirect": ".8f",
+    "J_direct": ".8f",
+    "J_direct_time": ".8f",
+    "J_time_domain": ".8f",
+    "max_relative_difference": ".2e",
+    "methods_relative_difference": ".2e",
+    "time_domain_relative_difference": ".2e",
+}
+
+_LABELS: dict[str, str] = {
+    "J": "J, cost (32)",
+    "flight_time_s": "flight time",
+    "min_altitude_km": "minimum altitude",
+    "peak_qdot_w_cm2": "peak heating rate Q̇",
+    "peak_load_g": "peak load factor",
+    "max_gamma_deg": "maximum flight-path angle γ",
+    "C_L_min": "C_L, lowest",
+    "C_L_max": "C_L, highest",
+    "delta_v1_km_s": "ΔV1, de-orbit",
+    "delta_v2_km_s": "ΔV2, circularise after exit",
+    "aeroassisted_total_km_s": "ΔV1 + ΔV2, aeroassisted total",
+    "hohmann_total_km_s": "Hohmann ΔV, all-propulsive",
+    "saving_km_s": "saving against Hohmann",
+    "iterations": "iterations",
+    "solve_time_s": "solve time",
+    "exit_V_error_km_s": "verification: exit V error",
+    "exit_gamma_error_rad": "verification: exit γ error",
+    "dH_de_error": "verification: dH/de check",
+    "max_path_violation": "verification: path-limit violation",
+    "qdot_max_w_cm2": "heating-rate limit Q̇ max",
+    "min_peak_qdot_w_cm2": "lowest attainable peak Q̇",
+}
+
+_UNITS_HTML = {"km^2/s^2": "km²/s²", "W/cm^2": "W/cm²", "km^3/s^2": "km³/s²",
+               "kg/km^3": "kg/km³", "kg/m^2": "kg/m²", "km^2/kg": "km²/kg"}
+
+
+@dataclass(frozen=True)
+class StudyFiles:
+    """What :func:`write_study` wrote (paths relative to ``folder``)."""
+
+    folder: Path
+    report: Path
+    summary: Path
+    csvs: tuple[Path, ...]
+    figures: tuple[Path, ...]
+
+    @property
+    def all(self) -> tuple[Path, ...]:
+        return (self.report, self.summary, *self.csvs, *self.figures)
+
+
+# =============================================================================================
+# CSV
+# =============================================================================================
+def write_solution_csv(solution, path: str | Path) -> Path:
+    """Write a successful solution's trajectory as CSV (header = :data:`CSV_COLUMNS` names).
+
+    Raises ``ValueError`` for a failed solution: its arrays are not a pass.
+    """
+    if not solution.success:
+        raise ValueError(f"not writing the trajectory of a failed solve ({solution.message})")
+    path = Path(path)
+    tr = solution.trajectory
+    cols = [np.asarray(tr[k], dtype=float) * s for _, k, s in CSV_COLUMNS]
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow([c[0] for c in CSV_COLUMNS])
+        for row in zip(*cols):
+            w.writerow([f"{v:.12g}" for v in row])
+    return path
+
+
+# =============================================================================================
+# Figures
+# =============================================================================================
+@dataclass(frozen=True)
+class FigureSpec:
+    """A figure to draw: file stem, caption, the section it belongs to, and how to draw it."""
+
+    stem: str
+    caption: str
+    section: str
+    draw: Callable[[], Any]
+
+
+def _case_curves(c: CaseResult) -> list[plots.Curve]:
+    curves = []
+    for which, name, style, color in (
+            ("indirect", "indirect", "-", plots.COLORS[0]),
+            ("direct", "direct", "--", plots.COLORS[1]),
+            ("direct_time", "direct, time domain", ":", plots.COLORS[2])):
+        sol = getattr(c, which)
+        if sol is not None and sol.success:
+            how = "" if sol.method in (which, which.replace("_", "-")) else f" ({sol.method})"
+            curves.append(plots.Curve(f"{name}{how}, J = {sol.cost:.6f}", sol,
+                                      color=color, linestyle=style,
+                                      costates=c.case.objective == "cost"))
+    return curves
+
+
+def figure_specs(result: StudyResult) -> list[FigureSpec]:
+    """The figures of a study: per successful case and per group of cases (overlays)."""
+    specs: list[FigureSpec] = []
+    for gname, members in result.groups().items():
+        ok = [c for c in members if c.success]
+        if len(ok) < 1:
+            continue
+        title = GROUPS.get(gname, gname)
+
+        def overlay(ok=ok):
+            return [plots.Curve(c.case.title, c.solution, color=plots.COLORS[i % 8],
+                                costates=c.case.objective == "cost")
+                    for i, c in enumerate(ok)]
+
+        for x, what in (("t", "against time"), ("e", "against energy")):
+            specs.append(FigureSpec(
+                f"overlay_{gname}_{'time' if x == 't' else 'energy'}",
+                f"{title}: V, γ, altitude, Q̇, C_L, load factor and co-states {what}, "
+                "one line per case (the answering method of each; the co-states of a "
+                "min-max case belong to its peak objective and are not drawn).",
+                f"group-{gname}",
+                lambda ov=overlay, x=x, t=title: plots.trajectory_figure(ov(), x=x, title=t)))
+        specs.append(FigureSpec(
+            f"overlay_{gname}_altitude_speed",
+            f"{title}: altitude against speed, with the entry (○), exit (□) and lowest (▽) "
+            "points.", f"group-{gname}",
+            lambda ov=overlay, t=title: plots.altitude_speed_figure(ov(), title=t)))
+    for c in result.cases:
+        if not c.success:
+            continue
+        t = c.case.title
+
+        def curves(c=c):
+            return _case_curves(c)
+
+        for x, what in (("t", "against time"), ("e", "against energy")):
+            specs.append(FigureSpec(
+                f"{c.name}_{'time' if x == 't' else 'energy'}",
+                f"{t}: the optimal pass {what} (indirect solid, direct dashed, direct in the "
+                "time domain dotted; thin dotted lines are the limits that apply).",
+                f"case-{c.name}",
+                lambda cv=curves, x=x, t=t: plots.trajectory_figure(cv(), x=x, title=t)))
+        specs.append(FigureSpec(
+            f"{c.name}_altitude_speed", f"{t}: altitude against speed.", f"case-{c.name}",
+            lambda cv=curves, t=t: plots.altitude_speed_figure(cv(), title=t)))
+    return specs
+
+
+def _save(fig, folder: Path, stem: str, vector: str | None, dpi: int) -> tuple[bytes, list[Path]]:
+    """Render the figure once at ``dpi`` (its constrained layout then frozen, so the PNG and the
+    vector copy show the same layout, computed once) and write ``stem.png`` (+ vector copy)."""
+    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import Image
+
+    fig.set_dpi(dpi)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    fig.set_layout_engine("none")
+    w, h = canvas.get_width_height()
+    image = Image.frombuffer("RGBA", (w, h), canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
+    buf = io.BytesIO()
+    image.save(buf, format="png", dpi=(dpi, dpi))
+    png = buf.getvalue()
+    paths = [folder / f"{stem}.png"]
+    paths[0].write_bytes(png)
+    if vector:
+        with matplotlib.rc_context({"svg.fonttype": "none"}):
+            p = folder / f"{stem}.{vector}"
+            fig.savefig(p, format=vector)
+        paths.append(p)
+    return png, paths
+
+
+# =============================================================================================
+# The problem's parameters
+# =============================================================================================
+def problem_parameters(problem) -> list[dict[str, Any]]:
+    """Every parameter of the problem with its unit, as rows ``{group, name, symbol, value,
+    unit, note}`` (the weights, bounds and limits that vary by case are in the case tables)."""
+    from .models.atmosphere import ExponentialAtmosphere
+    from .orbits import final_orbit_altitude, hohmann_delta_v
+
+    rows: list[dict[str, Any]] = []
+
+    def row(group, name, symbol, value, unit="", note=""):
+        rows.append({"group": group, "name": name, "symbol": symbol,
+                     "value": value if isinstance(value, str) else float(value),
+                     "unit": unit, "note": note})
+
+    E = problem.earth
+    row("Earth", "gravitational parameter", "μ", E.mu_km3_s2, "km^3/s^2")
+    row("Earth", "mean radius", "r_E", E.radius_km, "km")
+    row("Earth", "rotation rate", "ω", E.rotation_rad_s, "rad/s",
+        "not in the planar model (7)-(9)")
+    atm = problem.atmosphere
+    row("Atmosphere", "model", "", atm.name)
+    if isinstance(atm, ExponentialAtmosphere):
+        row("Atmosphere", "density at zero altitude", "ρ0", atm.rho0_kg_km3, "kg/km^3",
+            f"= {atm.rho0_kg_km3 * 1e-9:.4g} kg/m³; the report's fitted constant, not the real "
+            "sea-level density" if atm.rho0_kg_km3 > 1e10 else "")
+        row("Atmosphere", "scale height", "β̄", atm.scale_height_km, "km")
+    row("Atmosphere", "top of the atmosphere", "h_a", atm.top_altitude_km, "km",
+        f"radius r_a = {problem.top_radius_km:g} km")
+    v = problem.vehicle
+    row("Vehicle", "zero-lift drag coefficient", "C_D0", v.C_D0)
+    row("Vehicle", "induced-drag factor", "K", v.K)
+    row("Vehicle", "maximum lift-to-drag ratio", "(L/D)max", v.lift_to_drag_max, "",
+        "1/(2 sqrt(C_D0 K))")
+    row("Vehicle", "mass-to-area ratio", "m/S", v.mass_to_area_kg_m2, "kg/m^2")
+    h = problem.heating
+    row("Heating", "model", "", type(h).__name__)
+    row("Heating", "heating constant", "A", h.A, "W/cm² per (kg/km³)^½ (km/s)³",
+        "Q̇ = A ρ^½ V³, eq. (29)")
+    if hasattr(h, "nose_radius_m"):
+        row("Heating", "nose radius", "R_n", h.nose_radius_m, "m")
+    for name, s in (("Entry", problem.entry), ("Exit", problem.exit)):
+        row(name, "speed", f"V_{name[:2].lower()}", s.speed_km_s, "km/s")
+        row(name, "flight-path angle", f"γ_{name[:2].lower()}", s.gamma_deg, "deg",
+            f"{s.gamma_rad:.6g} rad")
+    row("Energy", "entry energy e1 = μ/r_a − V²/2", "e1", problem.e1, "km^2/s^2")
+    row("Energy", "exit energy e2", "e2", problem.e2, "km^2/s^2")
+    row("Cost", "heating weight", "c̄1", problem.cost.c1bar, "",
+        "c̄2 and the C_L bounds vary by case")
+    row("Cost", "time-domain heating weight c1 = c̄1 S̄/(2A²)", "c1", problem.c1_time_domain,
+        "", "eq. (33)")
+    o = problem.orbits
+    mu, rE = E.mu_km3_s2, E.radius_km
+    row("Orbits", "initial circular orbit altitude", "h_1", o.initial_altitude_km, "km")
+    row("Orbits", "de-orbit perigee radius", "r_p", o.perigee_radius_km, "km")
+    try:
+        h2 = final_orbit_altitude(problem)
+        row("Orbits", "final orbit altitude (apogee after the exit)", "h_2", h2, "km",
+            f"{final_orbit_altitude(problem, gamma=0.0):.1f} km after a horizontal exit")
+        row("Orbits", "all-propulsive Hohmann ΔV", "ΔV_H",
+            hohmann_delta_v(mu, rE + o.initial_altitude_km, rE + h2), "km/s")
+    except ValueError:
+        pass
+    return rows
+
+
+# =============================================================================================
+# HTML
+# =============================================================================================
+def _esc(x: Any) -> str:
+    return html.escape(str(x), quote=True)
+
+
+def _unit(u: str) -> str:
+    return _esc(_UNITS_HTML.get(u, u))
+
+
+def _num(value: Any, key: str, fmt: str) -> str:
+    """A table cell for a number of summary.json: its path, exact value and formatted text."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return (f'<td class="num" data-key="{_esc(key)}" data-value="null" '
+                f'data-format="{fmt}">—</td>')
+    if isinstance(value, bool):
+        raise TypeError(f"{key}: a boolean is not a number")
+    exact = repr(int(value)) if fmt == "d" else repr(float(value))
+    text = format(int(value) if fmt == "d" else float(value), fmt)
+    return (f'<td class="num" data-key="{_esc(key)}" data-value="{exact}" '
+            f'data-format="{fmt}">{_esc(text)}</td>')
+
+
+_OK = "<span class='ok'>converged</span>"
+_FAILED = "<span class='bad'>FAILED</span>"
+
+_CSS = """
+body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:0 auto;
+max-width:1200px;padding:1.2em 2em 4em;color:#1b1b1b;line-height:1.45}
+h1{font-size:1.7em;margin-bottom:.2em}h2{margin-top:2em;border-bottom:2px solid #ddd;
+padding-bottom:.2em}h3{margin-top:1.6em}
+table{border-collapse:collapse;margin:.6em 0 1.2em;font-size:.9em}
+th,td{border:1px solid #ccc;padding:.25em .6em;vertical-align:top}
+th{background:#f2f4f7;text-align:left}td.num{text-align:right;font-variant-numeric:tabular-nums;
+font-family:ui-monospace,Menlo,Consolas,monospace}
+.ok{color:#176c2f;font-weight:600}.bad{color:#b00020;font-weight:700}
+.failbox{border:2px solid #b00020;background:#fff0f2;padding:.6em 1em;margin:.8em 0}
+.note{color:#555;font-size:.9em}figure{margin:1em 0 2em}figure img{max-width:100%;
+border:1px solid #e4e4e4}figcaption{font-size:.88em;color:#333;margin-top:.3em}
+nav ul{columns:2;font-size:.92em}code{background:#f4f4f4;padding:0 .25em}
+.wide{overflow-x:auto}
+"""
+
+
+def render_html(summary: Mapping[str, Any], images: Mapping[str, Sequence[tuple[str, str, str]]],
+                ) -> str:
+    """The report's HTML from the summary dictionary (as written to summary.json).
+
+    Parameters
+    ----------
+    summary : mapping
+        The content of ``summary.json``.
+    images : mapping
+        Section id -> list of ``(stem, caption, base64 PNG)``.
+    """
+    cases = summary["cases"]
+    out: list[str] = []
+    w = out.append
+    w("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>")
+    w("<meta name='viewport' content='width=device-width, initial-scale=1'>")
+    w("<title>aeroassist study</title>")
+    w(f"<style>{_CSS}</style></head><body>")
+    w("<h1>Optimal aeroassisted coplanar orbital transfer: the parametric study</h1>")
+    verdict = ("<span class='ok'>every case solved and cross-checked</span>" if summary["success"]
+               else "<span class='bad'>NOT every case succeeded or agreed: see the red boxes"
+                    "</span>")
+    w(f"<p>{verdict}. aeroassist {_esc(summary['aeroassist_version'])}, started "
+      f"{_esc(summary['started'])}, {len(cases)} cases in "
+      f"{summary['total_time_s']:.1f} s. Numbers in this page are those of "
+      "<code>summary.json</code>.</p>")
+    w("<p>The report <i>Optimal Aeroassisted Coplanar Orbital Transfer Using an Energy Model</i> "
+      "solved the necessary conditions for c̄1 = 0.001 and c̄2 = 2.0, 1.0, 0.6, 0.0 with C_L "
+      "unbounded (its Figures 2-5) and could not obtain the bounded-control cases. This study "
+      "solves those four cases by the indirect method (the necessary conditions, corrected as "
+      "in the errata) and cross-checks each by the direct method (an NLP with no co-state "
+      "equation), then goes past the report: the same weights with bounded C_L, a "
+      "heating-limited pass and the lowest attainable peak heating rate, which need the direct "
+      "method. Every solution is flown again in the time domain, eqs. (7)-(9), with its C_L(e), "
+      "and the time-domain cost (30) is evaluated along that flight.</p>")
+    # -- contents
+    w("<nav><h2>Contents</h2><ul><li><a href='#problem'>The problem</a></li>"
+      "<li><a href='#overview'>All cases</a></li><li><a href='#crosscheck'>Cross-check of J"
+      "</a></li><li><a href='#checks'>Consistency checks</a></li>")
+    for g in dict.fromkeys(c["group"] for c in cases):
+        w(f"<li><a href='#group-{_esc(g)}'>Figures: {_esc(GROUPS.get(g, g))}</a></li>")
+    for i, c in enumerate(cases):
+        mark = "" if c["success"] else " <span class='bad'>FAILED</span>"
+        w(f"<li><a href='#case-{_esc(c['name'])}'>Case {i + 1}: {_esc(c['title'])}</a>{mark}"
+          "</li>")
+    w("</ul></nav>")
+    # -- problem
+    w("<h2 id='problem'>The problem</h2>")
+    w("<p>Minimise J = ∫ (c̄1 V³/C_D + c̄2/V) de (32) over the atmospheric pass, subject to the "
+      "energy-domain dynamics (20)-(21), the entry state (27) and the exit state (28) at the top "
+      "of the atmosphere; the control is the lift coefficient C_L with the drag polar C_D = C_D0 "
+      "+ K C_L² (11). e = −E/m is the independent variable.</p>")
+    w("<table><tr><th>group</th><th>parameter</th><th>symbol</th><th>value</th><th>unit</th>"
+      "<th>note</th></tr>")
+    for j, r in enumerate(summary["problem"]["parameters"]):
+        val = (f"<td>{_esc(r['value'])}</td>" if isinstance(r["value"], str)
+               else _num(r["value"], f"problem.parameters.{j}.value", ".10g"))
+        w(f"<tr><td>{_esc(r['group'])}</td><td>{_esc(r['name'])}</td><td>{_esc(r['symbol'])}"
+          f"</td>{val}<td>{_unit(r['unit'])}</td><td class='note'>{_esc(r['note'])}</td></tr>")
+    w("</table>")
+    # -- overview
+    w("<h2 id='overview'>All cases</h2><div class='wide'><table><tr><th>#</th><th>case</th>"
+      "<th>status</th><th>method</th>")
+    cols = ("J", "flight_time_s", "min_altitude_km", "peak_qdot_w_cm2", "max_gamma_deg",
+            "C_L_min", "C_L_max", "delta_v2_km_s", "aeroassisted_total_km_s")
+    for k in cols:
+        u = summary["units"][k]
+        w(f"<th>{_esc(_LABELS[k])}{' (' + _unit(u) + ')' if u else ''}</th>")
+    w("</tr>")
+    for i, c in enumerate(cases):
+        st = _OK if c["success"] else _FAILED
+        w(f"<tr><td>{i + 1}</td><td><a href='#case-{_esc(c['name'])}'>{_esc(c['title'])}"
+          f"</a></td><td>{st}</td><td>{_esc(c['method'] or '—')}</td>")
+        for k in cols:
+            w(_num(c["numbers"][k], f"cases.{i}.numbers.{k}", FORMATS[k]))
+        w("</tr>")
+    w("</table></div>")
+    # -- cross-check
+    w("<h2 id='crosscheck'>Cross-check of J</h2>")
+    w("<p>J by the indirect method (the necessary conditions), by the direct method (Radau "
+      "collocation of the energy-domain problem, IPOPT; from a generic start where it checks an "
+      "indirect solution), by the direct time-domain transcription (cost (30), free final time), "
+      "and by the time-domain re-integration: eqs. (7)-(9) flown with the answering solution's "
+      "C_L(e), J = ∫ (c1 Q̇² + c2 D/m) dt (30) evaluated along that flight. The methods agree "
+      f"when their J are within {summary['cross_check_rtol']:g} (relative); the "
+      "re-integration, which flies the solution's C_L interpolated between its samples, when "
+      f"within {summary['time_domain_rtol']:g} of the J of the solution flown.</p>")
+    w("<div class='wide'><table><tr><th>#</th><th>case</th><th>J indirect</th><th>J direct</th>"
+      "<th>J direct, time domain</th><th>J (30), time-domain re-integration</th>"
+      "<th>re-integrated</th><th>spread of the methods</th><th>re-integration vs its "
+      "source</th><th>verdict</th></tr>")
+    for i, c in enumerate(cases):
+        x = c["cross_check"]
+        w(f"<tr><td>{i + 1}</td><td>{_esc(c['title'])}</td>")
+        for k in ("J_indirect", "J_direct", "J_direct_time", "J_time_domain"):
+            w(_num(x[k], f"cases.{i}.cross_check.{k}", FORMATS[k]))
+        w(f"<td>{_esc(x['time_domain_of'] or '—')}</td>")
+        for k in ("methods_relative_difference", "time_domain_relative_difference"):
+            w(_num(x[k], f"cases.{i}.cross_check.{k}", FORMATS[k]))
+        verdict = ("<span class='ok'>agree</span>" if x["agree"] else
+                   "<span class='bad'>DISAGREE</span>" if x["agree"] is False else
+                   "<span class='bad'>nothing to compare (case FAILED)</span>"
+                   if not c["success"] else "one value only")
+        w(f"<td>{verdict}</td></tr>")
+    w("</table></div>")
+    why = [f"{c['title']}: {n}" for c in cases for n in c["notes"]
+           if n.startswith(("direct", "indirect method: not applicable"))]
+    if why:
+        w("<p class='note'>Where a column is empty: " + "; ".join(_esc(n) for n in
+                                                                  dict.fromkeys(why)) + ".</p>")
+    # -- checks
+    w("<h2 id='checks'>Consistency checks</h2><table><tr><th>check</th><th>values</th>"
+      "<th>result</th></tr>")
+    for j, ch in enumerate(summary["checks"]):
+        vals = ", ".join(f"<span data-key='checks.{j}.values.{m}' data-value='{float(v)!r}' "
+                         f"data-format='.6f'>{float(v):.6f}</span>"
+                         for m, v in enumerate(ch["values"]))
+        res = "<span class='ok'>passed</span>" if ch["passed"] else _FAILED
+        w(f"<tr><td>{_esc(ch['check'])}</td><td class='num'>{vals}</td><td>{res}</td></tr>")
+    if not summary["checks"]:
+        w("<tr><td colspan='3'>no check applies to these cases</td></tr>")
+    w("</table>")
+    # -- group figures
+    for g in dict.fromkeys(c["group"] for c in cases):
+        w(f"<h2 id='group-{_esc(g)}'>Figures: {_esc(GROUPS.get(g, g))}</h2>")
+        _figures(w, images.get(f"group-{g}", ()))
+    # -- cases
+    for i, c in enumerate(cases):
+        _case_html(w, i, c, images.get(f"case-{c['name']}", ()))
+    w("<h2>Files</h2><p>In the same folder: <code>summary.json</code> (every number above), "
+      "<code>trajectories/*.csv</code> (one per successful solution: e, t, V, γ, C_L, co-states, "
+      "altitude, Q̇, load factor, dynamic pressure), <code>figures/*.png</code> and "
+      "<code>*.svg</code>.</p>")
+    w("</body></html>")
+    return "\n".join(out)
+
+
+def _figures(w, items) -> None:
+    for stem, caption, b64 in items:
+        w(f"<figure id='fig-{_esc(stem)}'><img alt='{_esc(caption)}' "
+          f"src='data:image/png;base64,{b64}'><figcaption>{_esc(caption)} "
+          f"(<a href='figures/{_esc(stem)}.svg'>SVG</a>, "
+          f"<a href='figures/{_esc(stem)}.png'>PNG</a>)</figcaption></figure>")
+
+
+def _case_html(w, i: int, c: Mapping[str, Any], figs) -> None:
+    w(f"<h2 id='case-{_esc(c['name'])}'>Case {i + 1}: {_esc(c['title'])}</h2>")
+    b = c["cl_bounds"]
+    lim = ", ".join(f"{k} = {v:g}" for k, v in c["limits"].items()) or "none"
+    objective = ("minimise J (32)" if c["objective"] == "cost"
+                 else "minimise the peak heating rate (min-max); J (32) is that pass's cost")
+    w(f"<p>c̄1 = {c['c1bar']:g}, c̄2 = {c['c2bar']:g}; C_L "
+      f"{'unbounded' if b is None else f'in [{b[0]:g}, {b[1]:g}]'}; path limits: "
+      f"{_esc(lim)}; objective: {objective}.</p>")
+    if not c["success"]:
+        w(f"<div class='failbox'><b>FAILED.</b> {_esc(c['message'])}</div>")
+    else:
+        w(f"<p><span class='ok'>converged</span>, answered by the {_esc(c['method'])} method: "
+          f"{_esc(c['message'])}</p>")
+    xc = c["cross_check"]
+    if xc["agree"] is False:
+        w("<div class='failbox'><b>CROSS-CHECK DISAGREES</b>: see the notes below and the "
+          "cross-check table.</div>")
+    for which in ("indirect", "direct", "direct_time"):
+        s = c[which]
+        if s is not None and not s["success"]:
+            w(f"<div class='failbox'><b>{_esc(which)} method FAILED</b> ({_esc(s['method'])}): "
+              f"{_esc(s['message'])}</div>")
+    w("<table><tr><th>quantity</th><th>value</th><th>unit</th></tr>")
+    w(f"<tr><td>method</td><td>{_esc(c['method'] or '—')}"
+      f"{' (' + _esc(c[c['method']]['method']) + ')' if c['method'] else ''}</td><td></td></tr>")
+    for k, u in NUMBER_FIELDS.items():
+        v = c["numbers"][k]
+        if v is None and k in ("qdot_max_w_cm2", "min_peak_qdot_w_cm2", "max_path_violation",
+                               "dH_de_error"):
+            continue
+        w(f"<tr><td>{_esc(_LABELS[k])}</td>{_num(v, f'cases.{i}.numbers.{k}', FORMATS[k])}"
+          f"<td>{_unit(u)}</td></tr>")
+    w("</table>")
+    w("<h3>Solves tried</h3><table><tr><th>family</th><th>method</th><th>start</th>"
+      "<th>result</th><th>time (s)</th></tr>")
+    for j, a in enumerate(c["attempts"]):
+        res = ("<span class='ok'>converged</span>" if a["success"]
+               else f"<span class='bad'>failed</span>: {_esc(a['message'])}")
+        w(f"<tr><td>{_esc(a['family'])}</td><td>{_esc(a['method'])}</td><td>{_esc(a['start'])}"
+          f"</td><td>{res}</td>{_num(a['time_s'], f'cases.{i}.attempts.{j}.time_s', '.2f')}</tr>")
+    w("</table>")
+    for s_key in ("indirect", "direct"):
+        s = c[s_key]
+        if s and s.get("constraints"):
+            w(f"<p class='note'>{s_key} path constraints: " + "; ".join(
+                _esc(f"{k['name']} ≤ {k['limit']:.6g} {k.get('unit', '')}: max "
+                     f"{k.get('max_value', float('nan')):.6g}, active on e in "
+                     + (", ".join(f"[{a:.3f}, {b:.3f}]" for a, b in k.get("active_e_ranges", []))
+                        or "none"))
+                for k in s["constraints"]) + "</p>")
+    if c["notes"]:
+        w("<ul class='note'>" + "".join(f"<li>{_esc(n)}</li>" for n in c["notes"]) + "</ul>")
+    _figures(w, figs)
+
+
+# =============================================================================================
+# The writer
+# =============================================================================================
+def write_study(
+    result: StudyResult,
+    folder: str | Path,
+    *,
+    vector_format: str | None = "svg",
+    dpi: int = 110,
+    on_figure: Callable[[int, int, str], None] | None = None,
+) -> StudyFiles:
+    """Write the study's files into ``folder`` (created if needed).
+
+    Parameters
+    ----------
+    result : StudyResult
+    folder : str or Path
+    vector_format : {"svg", "pdf", None}
+        The vector copy of every figure (besides the PNG).
+    dpi : int
+        PNG resolution.
+    on_figure : callable, optional
+        ``on_figure(i, n, stem)`` before each figure is drawn (for a progress display).
+
+    Returns
+    -------
+    StudyFiles
+    """
+    if vector_format not in ("svg", "pdf", None):
+        raise ValueError(f"vector_format = {vector_format!r}: must be 'svg', 'pdf' or None")
+    folder = Path(folder)
+    figdir, csvdir = folder / "figures", folder / "trajectories"
+    for d in (folder, figdir, csvdir):
+        d.mkdir(parents=True, exist_ok=True)
+    summary = study_summary(result)
+    first = result.cases[0].problem
+    summary["problem"] = {"parameters": problem_parameters(first)}
+    try:
+        from .config import problem_to_mapping
+
+        summary["problem"]["configuration"] = problem_to_mapping(first)
+    except ValueError:
+        pass
+    csvs: list[Path] = []
+    for c, rec in zip(result.cases, summary["cases"]):
+        rec["files"] = {"csv": [], "figures": []}
+        for which in ("indirect", "direct", "direct_time"):
+            sol = getattr(c, which)
+            if sol is not None and sol.success:
+                p = write_solution_csv(sol, csvdir / f"{c.name}_{which}.csv")
+                csvs.append(p)
+                rec["files"]["csv"].append(str(p.relative_to(folder)))
+    images: dict[str, list[tuple[str, str, str]]] = {}
+    figures: list[Path] = []
+    specs = figure_specs(result)
+    by_name = {c["name"]: c for c in summary["cases"]}
+    for k, spec in enumerate(specs):
+        if on_figure is not None:
+            on_figure(k, len(specs), spec.stem)
+        fig = spec.draw()
+        png, paths = _save(fig, figdir, spec.stem, vector_format, dpi)
+        figures += paths
+        images.setdefault(spec.section, []).append(
+            (spec.stem, spec.caption, base64.b64encode(png).decode("ascii")))
+        if spec.section.startswith("case-"):
+            by_name[spec.section[5:]]["files"]["figures"] += [str(p.relative_to(folder))
+                                                              for p in paths]
+    summary["files"] = {
+        "report": "report.html", "summary": "summary.json",
+        "csv": [str(p.relative_to(folder)) for p in csvs],
+        "figures": [str(p.relative_to(folder)) for p in figures],
+    }
+    summary_text = json.dumps(_jsonable(summary), indent=1, allow_nan=False) + "\n"
+    summary_path = folder / "summary.json"
+    summary_path.write_text(summary_text)
+    # the HTML from exactly what summary.json holds (parsed back: same floats, same Nones)
+    report_path = folder / "report.html"
+    report_path.write_text(render_html(json.loads(summary_text), images), encoding="utf-8")
+    return StudyFiles(folder=folder, report=report_path, summary=summary_path,
+                      csvs=tuple(csvs), figures=tuple(figures))
+
+
+def _jsonable(x: Any) -> Any:
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return _jsonable(dataclasses.asdict(x))
+    if isinstance(x, Mapping):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return [_jsonable(v) for v in x.tolist()]
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    if x is None or isinstance(x, str):
+        return x
+    return str(x)
