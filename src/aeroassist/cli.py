@@ -556,6 +556,313 @@ register(Command(
 ))
 
 
+# -- aeroassist study --------------------------------------------------------------------------
+STUDY_GROUPS = ("unbounded", "bounded", "heating")
+
+
+def _float_list(text: str) -> list[float]:
+    """argparse type: comma-separated finite numbers."""
+    try:
+        values = [finite_float(x.strip()) for x in text.split(",") if x.strip()]
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: {exc}") from None
+    if not values:
+        raise argparse.ArgumentTypeError(f"{text!r}: give at least one number")
+    return values
+
+
+def _study_arguments(parser: argparse.ArgumentParser) -> None:
+    add_config_option(parser)
+    parser.add_argument("--out", metavar="DIR", default="aeroassist-study",
+                        help="output folder for report.html, summary.json, trajectories/ and "
+                             "figures/ (default ./aeroassist-study)")
+    parser.add_argument("--c2", metavar="LIST", type=_float_list, default=[2.0, 1.0, 0.6, 0.0],
+                        help="the drag weights c2bar of the series, comma-separated (default "
+                             "the report's 2,1,0.6,0; c1bar is the config's)")
+    parser.add_argument("--cl-bounds", metavar="LO,HI", type=_float_list, default=None,
+                        help="C_L bounds of the bounded cases (default: the config's, else -1,1)")
+    parser.add_argument("--qdot-fraction", metavar="F", type=positive_float, default=0.9,
+                        help="heating-limited case: Qdot max as a fraction of the peak of the "
+                             "unconstrained case with the config's c2bar (default 0.9; a "
+                             "[limits] qdot_max_w_cm2 in the config is used instead)")
+    parser.add_argument("--groups", metavar="LIST", default=",".join(STUDY_GROUPS),
+                        help="which groups of cases to run, comma-separated: unbounded (the "
+                             "report's), bounded, heating (default all)")
+    parser.add_argument("--coarse", action="store_true",
+                        help="quick, coarse settings (direct mesh 30, tolerance 1e-6): for "
+                             "trying things out, not for results")
+    parser.add_argument("--vector", choices=("svg", "pdf", "none"), default="svg",
+                        help="vector copy of every figure besides the PNG (default svg)")
+    parser.add_argument("--dpi", metavar="N", type=int, default=110,
+                        help="PNG resolution (default 110)")
+    add_json_option(parser)
+
+
+class ProgressBar:
+    """Progress of ``aeroassist study``: a bar on a terminal, plain lines otherwise.
+
+    On a terminal one line is redrawn (the bar, the case, the solver's state, the time) every
+    half second; each finished case leaves a line above it.  Elsewhere (a pipe, a log file, a
+    test) every event is one plain line.
+    """
+
+    def __init__(self, stream: TextIO, total: int, *, tty: bool | None = None) -> None:
+        import threading
+        import time
+
+        self.stream, self.total = stream, max(int(total), 1)
+        self.tty = stream.isatty() if tty is None else tty
+        self.t0 = time.perf_counter()
+        self.t_state = self.t0
+        self.done = 0
+        self.text = "starting"
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = None
+        if self.tty:
+            self._thread = threading.Thread(target=self._tick, daemon=True)
+            self._thread.start()
+
+    def _elapsed(self, since: float | None = None) -> float:
+        import time
+
+        return time.perf_counter() - (self.t0 if since is None else since)
+
+    def _tick(self) -> None:
+        while not self._stop.wait(0.5):
+            self._draw()
+
+    def _width(self) -> int:
+        import shutil
+
+        return max(shutil.get_terminal_size((100, 20)).columns - 1, 40)
+
+    def _draw(self) -> None:
+        with self._lock:
+            if not self.tty:
+                return
+            n = 20
+            filled = round(n * self.done / self.total)
+            bar = "#" * filled + "-" * (n - filled)
+            line = (f"[{bar}] {self.done}/{self.total}  {self.text}  "
+                    f"{self._elapsed(self.t_state):.0f} s  (total {self._elapsed():.0f} s)")
+            w = self._width()
+            if len(line) > w:
+                line = line[: w - 1] + "…"
+            self.stream.write("\r\x1b[2K" + line)
+            self.stream.flush()
+
+    def _line(self, text: str) -> None:
+        with self._lock:
+            if self.tty:
+                self.stream.write("\r\x1b[2K")
+            self.stream.write(text + "\n")
+            self.stream.flush()
+
+    def update(self, event) -> None:
+        """The callback of :func:`aeroassist.study.run_study`."""
+        import time
+
+        self.t_state = time.perf_counter()
+        head = f"[{event.index + 1:>2}/{event.total}] {event.case}"
+        if event.stage in ("done", "failed"):
+            self.done = event.index + 1
+            mark = "ok    " if event.stage == "done" else "FAILED"
+            self._line(f"{mark} {head}: {event.state}  ({event.elapsed_s:.1f} s)")
+        elif self.tty:
+            self.text = f"{event.case} · {event.stage}: {event.state}"
+        else:
+            self._line(f"       {head}: {event.stage}: {event.state}  ({event.elapsed_s:.1f} s)")
+        self._draw()
+
+    def phase(self, text: str) -> None:
+        """A stage after the solves (figures, files)."""
+        import time
+
+        self.t_state = time.perf_counter()
+        if self.tty:
+            self.text = text
+            self._draw()
+        else:
+            self._line(f"       {text}")
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        if self.tty:
+            with self._lock:
+                self.stream.write("\r\x1b[2K")
+                self.stream.flush()
+
+
+class _CapturedStderr:
+    """Redirect the process's stderr (file descriptor 2) to a file: the solvers' C libraries
+    print diagnostics of rejected trial steps there, which would break the progress display."""
+
+    def __init__(self, path) -> None:
+        self.path = path
+        self.saved: int | None = None
+
+    def __enter__(self):
+        import os
+
+        try:
+            sys.stderr.flush()
+            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            self.saved = os.dup(2)
+            os.dup2(fd, 2)
+            os.close(fd)
+        except OSError:  # no file descriptor 2 (embedded use): leave stderr alone
+            self.saved = None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import os
+
+        if self.saved is not None:
+            try:
+                sys.stderr.flush()
+            except (OSError, ValueError):
+                pass
+            os.dup2(self.saved, 2)
+            os.close(self.saved)
+            self.saved = None
+
+
+def _study(args: argparse.Namespace, out: TextIO) -> int:
+    import os
+    import pathlib
+    import time
+
+    from .report import write_study
+    from .study import SolveOptions, default_cases, run_study, study_summary
+
+    base = problem_from_args(args)
+    groups = [g.strip() for g in args.groups.split(",") if g.strip()]
+    bad = [g for g in groups if g not in STUDY_GROUPS]
+    if bad or not groups:
+        raise UserError(f"--groups {args.groups}: the groups are {', '.join(STUDY_GROUPS)}")
+    bounds = None
+    if args.cl_bounds is not None:
+        if len(args.cl_bounds) != 2 or not args.cl_bounds[0] < args.cl_bounds[1]:
+            raise UserError(f"--cl-bounds {','.join(f'{x:g}' for x in args.cl_bounds)}: give "
+                            "LO,HI with LO < HI")
+        bounds = (args.cl_bounds[0], args.cl_bounds[1])
+    if not 1 <= args.dpi <= 600:
+        raise UserError(f"--dpi {args.dpi}: must be in 1..600")
+    options = SolveOptions.coarse() if args.coarse else SolveOptions()
+    cases = default_cases(base, c2_values=args.c2, cl_bounds=bounds,
+                          qdot_fraction=args.qdot_fraction, groups=groups, options=options)
+    folder = pathlib.Path(args.out)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {args.out}: cannot create the folder: {exc.strerror}") from None
+    log_path = folder / "solver-messages.log"
+    # progress goes to stdout, or to stderr with --json (stdout is then pure JSON)
+    progress_fd = os.dup(2) if args.json else None
+    stream = os.fdopen(progress_fd, "w") if progress_fd is not None else out
+    progress = ProgressBar(stream, len(cases))
+    t0 = time.perf_counter()
+    try:
+        with _CapturedStderr(log_path):
+            result = run_study(cases, progress=progress.update)
+            progress.phase("writing the figures, CSVs, summary.json and report.html")
+            files = write_study(
+                result, folder, vector_format=None if args.vector == "none" else args.vector,
+                dpi=args.dpi,
+                on_figure=lambda i, n, stem: progress.phase(f"figure {i + 1}/{n}: {stem}"))
+    finally:
+        progress.close()
+        if progress_fd is not None:
+            stream.flush()
+            stream.close()
+    elapsed = time.perf_counter() - t0
+    log_note = ""
+    if log_path.exists() and log_path.stat().st_size == 0:
+        log_path.unlink()
+    elif log_path.exists():
+        n = len(log_path.read_text(errors="replace").splitlines())
+        log_note = f" (the solvers' own diagnostics, {n} lines: {log_path})"
+    failed = [c for c in result.cases if not c.success]
+    disagree = [c for c in result.cases if c.cross_check()["agree"] is False]
+    if args.json:
+        summary = study_summary(result)
+        summary["files"] = {"folder": str(folder), "report": str(files.report),
+                            "summary": str(files.summary), "csv": [str(p) for p in files.csvs],
+                            "figures": [str(p) for p in files.figures]}
+        out.write(json.dumps(_jsonable(summary), indent=1, allow_nan=False) + "\n")
+    else:
+        out.write(_study_table(result))
+        out.write(f"\nwrote {files.report}, {files.summary}, {len(files.csvs)} CSV files and "
+                  f"{len(files.figures)} figure files in {elapsed:.1f} s{log_note}\n")
+    if failed or disagree:
+        what = []
+        if failed:
+            what.append(f"{len(failed)} of {len(result.cases)} cases FAILED ("
+                        + ", ".join(c.name for c in failed) + ")")
+        if disagree:
+            what.append("the cross-check disagrees for " + ", ".join(c.name for c in disagree))
+        sys.stderr.write(f"{PROG}: study: {'; '.join(what)}; see {files.report}\n")
+        return EXIT_FAILURE
+    return EXIT_OK
+
+
+def _study_table(result) -> str:
+    """The study's numbers as a text table (one row per case)."""
+    head = ("case", "status", "J", "J direct", "J time dom.", "t_f s", "h_min km",
+            "Qdot_max W/cm2", "gamma_max deg", "C_L range", "dV1+dV2 km/s")
+    rows = []
+    for c in result.cases:
+        n = c.numbers()
+        x = c.cross_check()
+
+        def f(v, d):
+            return "-" if v is None else f"{v:.{d}f}"
+
+        rng = ("-" if n["C_L_min"] is None else f"[{n['C_L_min']:.3f}, {n['C_L_max']:.3f}]")
+        rows.append((c.name, "ok" if c.success else "FAILED", f(n["J"], 6), f(x["J_direct"], 6),
+                     f(x["J_time_domain"], 6), f(n["flight_time_s"], 1),
+                     f(n["min_altitude_km"], 2), f(n["peak_qdot_w_cm2"], 2),
+                     f(n["max_gamma_deg"], 3), rng, f(n["aeroassisted_total_km_s"], 4)))
+    widths = [max(len(r[i]) for r in (head, *rows)) for i in range(len(head))]
+    lines = ["  ".join(h.ljust(w) if i < 2 else h.rjust(w) for i, (h, w) in
+                       enumerate(zip(head, widths)))]
+    for r in rows:
+        lines.append("  ".join(v.ljust(w) if i < 2 else v.rjust(w) for i, (v, w) in
+                               enumerate(zip(r, widths))))
+    for c in result.cases:
+        if not c.success:
+            lines.append(f"FAILED {c.name}: {c.message}")
+    return "\n".join(lines) + "\n"
+
+
+register(Command(
+    name="study",
+    help="the report's parametric study and beyond: report.html, summary.json, CSVs, figures",
+    description=(
+        "Run the parametric study of report section 5 -- c1bar = 0.001 (the config's), c2bar "
+        "in {2.0, 1.0, 0.6, 0.0}, C_L unbounded (its Figures 2-5) -- and what the report could "
+        "not obtain: the same weights with C_L in [-1, 1], a heating-limited pass (Qdot max at "
+        "90 % of the unconstrained peak for the config's c2bar, 1.0 for the report) and the "
+        "lowest attainable peak heating rate with and without the C_L bounds. Each case is "
+        "solved by the indirect method and cross-checked by the direct one (the path-limited "
+        "and min-max cases by the direct method, checked by re-integration in time); every "
+        "solution is flown again in the time domain and its cost (30) evaluated. Writes "
+        "DIR/report.html (self-contained), DIR/summary.json (the tables' numbers), "
+        "DIR/trajectories/*.csv and DIR/figures/*.png and *.svg. Progress is a bar on a "
+        "terminal, plain lines otherwise. Exit status 1 if a case failed or a cross-check "
+        "disagrees (the files are written anyway, with the failure shown)."
+    ),
+    add_arguments=_study_arguments,
+    run=_study,
+    examples=("aeroassist study",
+              "aeroassist study --config examples/us1976_low_ld.toml --out us1976-study",
+              "aeroassist study --groups unbounded --c2 1 --coarse --out quick"),
+))
+
+
 # -- the parser and main -------------------------------------------------------------------
 _DESCRIPTION = """\
 Optimal guidance of aeroassisted coplanar orbital transfer with the energy model of the report

@@ -87,7 +87,7 @@ class SolveOptions:
         method does not apply).
     warm_method : {"multiple-shooting", "collocation", "shooting"}
         Indirect method of warm starts (from another case, the direct solution or continuation).
-    scratch_method : {"collocation", "multiple-shooting", "shooting"}
+    scratch_method : {"auto", "collocation", "multiple-shooting", "shooting"}
         Indirect method of a solve from the automatic initial guess.
     nodes : int
         Multiple-shooting intervals.
@@ -108,7 +108,7 @@ class SolveOptions:
     indirect: bool = True
     direct: bool = True
     warm_method: str = "multiple-shooting"
-    scratch_method: str = "collocation"
+    scratch_method: str = "auto"
     nodes: int = 16
     direct_mesh: int = 60
     direct_tol: float = 1e-8

@@ -1,0 +1,333 @@
+"""The study, its figures and its report: a reduced study (one case, coarse) end to end through
+the CLI, the files it writes opened and parsed, the HTML's numbers equal to summary.json's; the
+case specification; a failed case shown as failed; the progress display."""
+
+from __future__ import annotations
+
+import base64
+import csv
+import dataclasses
+import io
+import json
+import xml.etree.ElementTree as ET
+from html.parser import HTMLParser
+
+import numpy as np
+import pytest
+
+from aeroassist import PathLimits, TransferProblem
+from aeroassist.cli import ProgressBar, main
+from aeroassist.report import CSV_COLUMNS, figure_specs, write_study
+from aeroassist.study import (
+    NUMBER_FIELDS,
+    SolveOptions,
+    StudyCase,
+    StudyProgress,
+    default_cases,
+    run_study,
+)
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+# -- parsing the report -------------------------------------------------------------------------
+class _Cells(HTMLParser):
+    """Every element with a data-key (its key, exact value, format and text), and the images."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.cells: list[dict] = []
+        self.images: list[str] = []
+        self._open: list[dict] = []
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "img":
+            self.images.append(a.get("src", ""))
+        if "data-key" in a:
+            cell = {"key": a["data-key"], "value": a["data-value"], "format": a["data-format"],
+                    "text": ""}
+            self.cells.append(cell)
+            self._open.append(cell)
+
+    def handle_data(self, data):
+        for cell in self._open:
+            cell["text"] += data
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "span") and self._open:
+            self._open.pop()
+
+
+def _lookup(data, key: str):
+    for part in key.split("."):
+        data = data[int(part)] if isinstance(data, list) else data[part]
+    return data
+
+
+# -- the reduced study through the command line --------------------------------------------------
+@pytest.fixture(scope="module")
+def reduced(tmp_path_factory):
+    """``aeroassist study`` with one case (c2bar = 1, C_L unbounded), coarse settings."""
+    out = tmp_path_factory.mktemp("study")
+    stdout = io.StringIO()
+    import contextlib
+
+    with contextlib.redirect_stdout(stdout):
+        status = main(["study", "--groups", "unbounded", "--c2", "1", "--coarse",
+                       "--out", str(out)])
+    return status, out, stdout.getvalue()
+
+
+def test_reduced_study_succeeds_and_says_so(reduced):
+    status, out, text = reduced
+    assert status == 0, text
+    assert "unbounded-c2-1.0" in text and "FAILED" not in text
+    assert f"wrote {out / 'report.html'}" in text
+    # plain progress lines (stdout is not a terminal here)
+    assert "[ 1/1] unbounded-c2-1.0: indirect:" in text
+    assert "\r" not in text
+
+
+def test_summary_json_numbers(reduced):
+    _, out, _ = reduced
+    summary = json.loads((out / "summary.json").read_text())
+    (case,) = summary["cases"]
+    assert case["name"] == "unbounded-c2-1.0" and case["success"] is True
+    assert set(case["numbers"]) == set(NUMBER_FIELDS)
+    n = case["numbers"]
+    # the report's case c2bar = 1 (J from the indirect solver's brief: 10.9051)
+    assert n["J"] == pytest.approx(10.9051, abs=5e-4)
+    assert 80.0 < n["peak_qdot_w_cm2"] < 100.0  # "under 100 W/cm^2" (report section 5)
+    assert n["aeroassisted_total_km_s"] == pytest.approx(n["delta_v1_km_s"] + n["delta_v2_km_s"])
+    assert n["aeroassisted_total_km_s"] < n["hohmann_total_km_s"]
+    # the cross-check: indirect, direct and the time-domain cost (30) agree
+    x = case["cross_check"]
+    assert x["agree"] is True and x["values_compared"] >= 3
+    for k in ("J_indirect", "J_direct", "J_time_domain"):
+        assert x[k] == pytest.approx(n["J"], rel=1e-6)
+    # the re-integration reaches e2 at the top of the atmosphere (both events coincide)
+    assert case["time_domain"]["indirect"]["status"] in ("energy", "exit")
+    assert abs(case["time_domain"]["indirect"]["exit_V_error"]) < 1e-5
+
+
+def test_html_numbers_equal_summary_json(reduced):
+    _, out, _ = reduced
+    summary = json.loads((out / "summary.json").read_text())
+    parser = _Cells()
+    parser.feed((out / "report.html").read_text(encoding="utf-8"))
+    assert len(parser.cells) > 40
+    for cell in parser.cells:
+        value = _lookup(summary, cell["key"])
+        if value is None:
+            assert cell["value"] == "null" and cell["text"].strip() == "—", cell
+            continue
+        exact = int(cell["value"]) if cell["format"] == "d" else float(cell["value"])
+        assert exact == value, cell
+        assert cell["text"].strip() == format(exact, cell["format"]), cell
+    # every number of the case's table is in the HTML
+    shown = {c["key"] for c in parser.cells}
+    for k in NUMBER_FIELDS:
+        if summary["cases"][0]["numbers"][k] is not None:
+            assert f"cases.0.numbers.{k}" in shown, k
+
+
+def test_every_file_exists_and_parses(reduced):
+    _, out, _ = reduced
+    summary = json.loads((out / "summary.json").read_text())
+    files = summary["files"]
+    assert files["report"] == "report.html"
+    # one CSV per successful solution: indirect and direct (and the direct time-domain one
+    # where that transcription is installed)
+    case = summary["cases"][0]
+    solved = [m for m in ("indirect", "direct", "direct_time") if (case[m] or {}).get("success")]
+    assert {"indirect", "direct"} <= set(solved)
+    assert sorted(files["csv"]) == sorted(f"trajectories/unbounded-c2-1.0_{m}.csv"
+                                          for m in solved)
+    for name in files["csv"]:
+        with open(out / name, newline="") as f:
+            rows = list(csv.reader(f))
+        assert rows[0] == [c[0] for c in CSV_COLUMNS]
+        data = np.array(rows[1:], dtype=float)
+        assert data.shape[0] > 100 and np.all(np.isfinite(data))
+        e = data[:, 0]
+        assert np.all(np.diff(e) > 0)  # energy increases along the pass
+    # figures: per case (time, energy, altitude-speed) and the overlays, PNG and SVG
+    stems = {p.rsplit("/", 1)[-1].rsplit(".", 1)[0] for p in files["figures"]}
+    assert {"unbounded-c2-1.0_time", "unbounded-c2-1.0_energy",
+            "unbounded-c2-1.0_altitude_speed", "overlay_unbounded_time",
+            "overlay_unbounded_energy", "overlay_unbounded_altitude_speed"} == stems
+    for name in files["figures"]:
+        path = out / name
+        if name.endswith(".png"):
+            assert path.read_bytes()[:8] == PNG_MAGIC
+        else:
+            root = ET.parse(path).getroot()
+            assert root.tag.endswith("svg")
+            text = path.read_text()  # the labelled axes, with units
+            labels = {"_time": ("time t (s)", "heating rate Q̇ (W/cm²)", "speed V (km/s)"),
+                      "_energy": ("energy e = −E/m (km²/s²)", "lift coefficient C_L"),
+                      "_altitude_speed": ("speed V (km/s)", "altitude h (km)", "entry")}
+            kind = next(k for k in labels if name.endswith(k + ".svg"))
+            for label in labels[kind]:
+                assert label in text, (name, label)
+    # the HTML is self-contained: every figure embedded as a valid PNG
+    parser = _Cells()
+    parser.feed((out / "report.html").read_text(encoding="utf-8"))
+    embedded = [s for s in parser.images if s.startswith("data:image/png;base64,")]
+    assert len(embedded) == len([f for f in files["figures"] if f.endswith(".png")])
+    for src in embedded:
+        assert base64.b64decode(src.split(",", 1)[1])[:8] == PNG_MAGIC
+
+
+def test_report_shows_the_problem_with_units(reduced):
+    _, out, _ = reduced
+    text = (out / "report.html").read_text(encoding="utf-8")
+    for needle in ("gravitational parameter", "km³/s²", "scale height", "kg/km³",
+                   "mass-to-area ratio", "kg/m²", "Cross-check of J", "W/cm²"):
+        assert needle in text, needle
+
+
+# -- the specification of cases ------------------------------------------------------------------
+def test_default_cases_are_the_report_study_and_beyond():
+    cases = default_cases()
+    names = [c.name for c in cases]
+    assert names == [
+        "unbounded-c2-2.0", "unbounded-c2-1.0", "unbounded-c2-0.6", "unbounded-c2-0.0",
+        "bounded-c2-2.0", "bounded-c2-1.0", "bounded-c2-0.6", "bounded-c2-0.0",
+        "heating-limited-c2-1.0", "min-peak-qdot-unbounded", "min-peak-qdot-bounded"]
+    by = {c.name: c for c in cases}
+    for c in cases[:4]:
+        assert c.problem.cl_bounds is None and c.problem.cost.c1bar == 0.001
+        assert c.options.indirect and c.options.direct
+    assert [c.problem.cost.c2bar for c in cases[:4]] == [2.0, 1.0, 0.6, 0.0]
+    assert all(c.problem.cl_bounds == (-1.0, 1.0) for c in cases[4:8])
+    heat = by["heating-limited-c2-1.0"]
+    assert heat.qdot_fraction == ("unbounded-c2-1.0", 0.9)
+    assert not heat.options.indirect  # path limits: the direct method solves it
+    assert by["min-peak-qdot-bounded"].problem.cl_bounds == (-1.0, 1.0)
+    assert by["min-peak-qdot-unbounded"].objective == "min_peak_qdot"
+    # every reference points backwards
+    seen: set[str] = set()
+    for c in cases:
+        assert set(c.references) <= seen
+        seen.add(c.name)
+
+
+def test_default_cases_follow_the_configuration():
+    base = TransferProblem.report_case(0.5, cl_bounds=(-0.8, 1.2)).replace(
+        limits=PathLimits(qdot_max_w_cm2=80.0, load_max_g=8.0))
+    cases = default_cases(base, c2_values=(2.0,))
+    by = {c.name: c for c in cases}
+    # the config's c2bar is the heating cases' reference, added to the series
+    assert "unbounded-c2-0.5" in by and "bounded-c2-0.5" in by
+    assert by["bounded-c2-2.0"].problem.cl_bounds == (-0.8, 1.2)
+    # the series have no path limits; the heating case takes the config's limits
+    assert not by["unbounded-c2-2.0"].problem.limits.any
+    heat = by["heating-limited-c2-0.5"]
+    assert heat.qdot_fraction is None
+    assert heat.problem.limits.qdot_max_w_cm2 == 80.0 and heat.problem.limits.load_max_g == 8.0
+    assert by["min-peak-qdot-unbounded"].problem.limits.qdot_max_w_cm2 is None
+    assert by["min-peak-qdot-unbounded"].problem.limits.load_max_g == 8.0
+
+
+def test_case_validation():
+    p = TransferProblem.report_case()
+    with pytest.raises(ValueError, match="letters, digits"):
+        StudyCase("a b", "t", p)
+    with pytest.raises(ValueError, match="path limits"):
+        StudyCase("x", "t", p.replace(limits=PathLimits(qdot_max_w_cm2=80.0)))
+    with pytest.raises(ValueError, match="objective"):
+        StudyCase("x", "t", p, objective="fast")
+    with pytest.raises(ValueError, match="not an earlier case"):
+        run_study([StudyCase("x", "t", p, warm_from=("y",))])
+    with pytest.raises(ValueError, match="unique"):
+        run_study([StudyCase("x", "t", p), StudyCase("x", "t", p)])
+    with pytest.raises(ValueError, match="groups"):
+        default_cases(groups=("everything",))
+    with pytest.raises(ValueError, match="indirect_starts"):
+        SolveOptions(indirect_starts=("guess",))
+
+
+# -- a failed case is shown as failed --------------------------------------------------------------
+def _failed_solution(problem, method):
+    from aeroassist.solvers.api import _no_guess
+
+    return _no_guess(problem, method)
+
+
+@pytest.fixture
+def failing_solvers(monkeypatch):
+    """Both methods fail (without spending time on it)."""
+    import aeroassist.solvers
+    import aeroassist.study
+
+    monkeypatch.setattr(aeroassist.solvers, "solve",
+                        lambda problem, method="collocation", **kw:
+                        _failed_solution(problem, method))
+    monkeypatch.setattr(aeroassist.study, "_run_direct",
+                        lambda problem, case, guess: _failed_solution(problem, "direct"))
+    monkeypatch.setattr(aeroassist.study, "_direct_time_solver", lambda: None)
+
+
+def test_a_failed_case_is_failed_everywhere(failing_solvers, tmp_path):
+    events: list[StudyProgress] = []
+    cases = default_cases(groups=("unbounded", "heating"), c2_values=(1.0,),
+                          options=SolveOptions.coarse())
+    result = run_study(cases, progress=events.append)
+    assert not result.success
+    assert all(not c.success for c in result.cases)
+    assert events[-1].stage == "failed"
+    heat = result["heating-limited-c2-1.0"]
+    assert heat.attempts == () and "reference case" in " ".join(heat.notes)
+    first = result["unbounded-c2-1.0"]
+    assert "no initial guess" in first.message
+    assert all(v is None for v in first.numbers().values())
+    assert figure_specs(result) == []  # no figure of a failed solve
+    files = write_study(result, tmp_path)
+    assert files.csvs == () and files.figures == ()
+    summary = json.loads(files.summary.read_text())
+    assert summary["success"] is False
+    assert [c["status"] for c in summary["cases"]] == ["FAILED"] * len(cases)
+    html_text = files.report.read_text(encoding="utf-8")
+    assert html_text.count("class='failbox'") >= len(cases)
+    assert "no initial guess" in html_text
+
+
+def test_cli_exit_status_of_a_failed_study(failing_solvers, tmp_path, capsys):
+    status = main(["study", "--groups", "unbounded", "--c2", "1", "--coarse", "--out",
+                   str(tmp_path), "--vector", "none"])
+    captured = capsys.readouterr()
+    assert status == 1
+    assert "FAILED unbounded-c2-1.0" in captured.out
+    assert "1 of 1 cases FAILED" in captured.err
+    assert (tmp_path / "report.html").exists() and (tmp_path / "summary.json").exists()
+
+
+# -- plots refuse failed solutions; the progress display -------------------------------------
+def test_plots_refuse_a_failed_solution():
+    from aeroassist.plots import Curve
+
+    sol = _failed_solution(TransferProblem.report_case(), "collocation")
+    with pytest.raises(ValueError, match="not drawn"):
+        Curve("x", sol)
+
+
+def test_progress_bar_on_a_terminal_and_off():
+    ev = StudyProgress(0, 2, "case-a", "indirect", "multiple-shooting, warm start", 1.0)
+    done = dataclasses.replace(ev, stage="done", state="J = 1.0")
+    plain = io.StringIO()
+    bar = ProgressBar(plain, 2, tty=False)
+    bar.update(ev)
+    bar.update(done)
+    bar.close()
+    lines = plain.getvalue().splitlines()
+    assert lines == ["       [ 1/2] case-a: indirect: multiple-shooting, warm start  (1.0 s)",
+                     "ok     [ 1/2] case-a: J = 1.0  (1.0 s)"]
+    term = io.StringIO()
+    bar = ProgressBar(term, 2, tty=True)
+    bar.update(ev)
+    bar.close()
+    text = term.getvalue()
+    assert "\r\x1b[2K[" + "-" * 20 + "] 0/2  case-a · indirect: multiple-shooting" in text
+    assert "\n" not in text  # one line, redrawn
