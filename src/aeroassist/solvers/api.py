@@ -123,7 +123,8 @@ def automatic_guess(problem, *, method: str = "auto"):
 
     Without control bounds: the structured co-state search (:mod:`.initial_guess`).  With bounds:
     continuation from the same problem without bounds (whose solution is found by the search and
-    cached), then the search on the bounded problem itself.  Last resort: continuation from the
+    cached) with a budget of one failed step, then the search on the bounded problem itself, then
+    the continuation without budget.  Last resort: continuation from the
     report's case with the same weights.  Returns a trajectory guess, or the continued Solution of
     ``problem`` itself; raises :class:`SolveError` with NO_INITIAL_GUESS if nothing works.
     """
@@ -139,13 +140,19 @@ def automatic_guess(problem, *, method: str = "auto"):
             return found[0]
     else:
         base = _base_solution(problem.with_cl_bounds(None, None))
+        # a cheap continuation first (often a few steps), then the search on the bounded problem,
+        # then continuation without a failure budget
         if base is not None:
-            sol = continue_to(base, problem, method=final, throw=False)
+            sol = continue_to(base, problem, method=final, max_failures=1, throw=False)
             if sol.status == Status.SUCCESS:
                 return sol
         found = search(problem)
         if found:
             return found[0]
+        if base is not None:
+            sol = continue_to(base, problem, method=final, throw=False)
+            if sol.status == Status.SUCCESS:
+                return sol
     report = TransferProblem.report_case(problem.cost.c2bar, c1=problem.cost.c1bar)
     if report.with_cl_bounds(None, None) != problem.with_cl_bounds(None, None):
         base = _base_solution(report)

@@ -23,10 +23,10 @@ from .verification import assemble
 
 @dataclass(frozen=True, slots=True)
 class Collocation:
-    """Collocation strategy: ``Collocation(tol=1e-7, max_nodes=50000)``."""
+    """Collocation strategy: ``Collocation(tol=1e-7, max_nodes=20000)``."""
 
     tol: float = 1e-7
-    max_nodes: int = 50000
+    max_nodes: int = 20000
     grid: int = 4001
 
     name = "collocation"
@@ -58,8 +58,8 @@ def solve_collocation(
     guess,
     *,
     tol: float = 1e-7,
-    max_nodes: int = 50000,
-    n_mesh: int = 300,
+    max_nodes: int = 20000,
+    n_mesh: int = 1000,
     grid: int = 4001,
     verify: bool = True,
     throw: bool = True,
@@ -76,7 +76,9 @@ def solve_collocation(
     max_nodes : int
         Mesh node limit.
     n_mesh : int
-        Size of the initial mesh (clustered at both ends).
+        Size of the initial mesh (clustered at both ends).  Too coarse a start makes
+        ``solve_bvp`` refine without end on the steep interior arcs of bounded problems (300
+        nodes: node limit; 1000: converges with ~2000, for C_L in [-1, 1]).
     grid : int
         Number of output samples.
     verify, throw : bool

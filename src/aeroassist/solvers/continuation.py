@@ -130,10 +130,11 @@ def interpolate_problem(start: TransferProblem, target: TransferProblem, w: floa
 
 def _step(problem, guess, tol):
     """One continuation step: multiple shooting (fast, exact Jacobian), collocation if it fails."""
-    trial = solve_multiple_shooting(problem, guess, nodes=16, tol=1e-8, max_iter=10, verify=False,
+    # a good step converges quadratically in a few iterations: fail fast otherwise
+    trial = solve_multiple_shooting(problem, guess, nodes=16, tol=1e-8, max_iter=6, verify=False,
                                     throw=False)
     if trial.status != Status.SUCCESS:
-        trial = solve_collocation(problem, guess, tol=tol, max_nodes=3000, verify=False,
+        trial = solve_collocation(problem, guess, tol=tol, max_nodes=2000, verify=False,
                                   throw=False)
     return trial
 
@@ -146,6 +147,7 @@ def continue_to(
     initial_step: float = 0.25,
     min_step: float = 1.0 / 512,
     max_steps: int = 200,
+    max_failures: int | None = None,
     tol: float = 1e-6,
     throw: bool = True,
     **final_options,
@@ -153,6 +155,7 @@ def continue_to(
     """Continue a solved pass to ``target`` (see module docstring); returns the target's Solution.
 
     ``extra["continuation"]`` records the path: the accepted homotopy parameters and step count.
+    ``max_failures`` gives up after that many failed steps (a cheap first attempt).
     """
     from .api import solve
 
@@ -175,7 +178,7 @@ def continue_to(
         else:
             failures += 1
             step *= 0.5
-            if step < min_step:
+            if step < min_step or (max_failures is not None and failures > max_failures):
                 break
     if w < 1.0:
         detail = f"reached lambda = {w:.4g} of 1 after {nsteps} steps"

@@ -102,7 +102,7 @@ def _altitude_roots(sh: _Shooter, C0: float, lh_grid: np.ndarray) -> list[float]
             continue
         lo, hi = lh_grid[i], lh_grid[i + 1]
         try:
-            root = brentq(lambda x: _finite_alt(sh, C0, x), lo, hi, xtol=1e-13, maxiter=200)
+            root = brentq(lambda x: _finite_alt(sh, C0, x), lo, hi, xtol=1e-11, maxiter=200)
         except ValueError:
             continue
         if abs(sh.terminal(C0, root)[0]) < 1e-3:
@@ -165,7 +165,7 @@ def search(
                 return sh.terminal(C0, lh)[1]
 
             try:
-                C0 = brentq(gamma_miss, ca_, cb, xtol=1e-12, maxiter=100)
+                C0 = brentq(gamma_miss, ca_, cb, xtol=1e-8, maxiter=100)
                 gm = gamma_miss(C0)
             except ValueError:
                 continue

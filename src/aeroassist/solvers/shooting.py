@@ -25,7 +25,7 @@ class Shooting:
 
     tol: float = 1e-9
     max_iter: int = 50
-    grid: int = 4001
+    grid: int = 8001
 
     name = "shooting"
 
@@ -111,7 +111,7 @@ def solve_shooting(
     *,
     tol: float = 1e-9,
     max_iter: int = 50,
-    grid: int = 4001,
+    grid: int = 8001,
     verify: bool = True,
     throw: bool = True,
 ) -> Solution:

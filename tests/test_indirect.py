@@ -1,0 +1,188 @@
+"""The indirect method on the report's cases (section 5) and on the bounded cases it could not
+solve: automatic initial guess, the report's described features, agreement between single
+shooting, multiple shooting and collocation, and a solver that never lies.
+
+The report's trajectories (Figs. 2-5) are described in its section 5: "The speed is reduced from
+10 km/sec to 8 km/sec slowly at first, then at a higher rate until reaching approximately
+8.2 km/sec ... the flight path angle is increased until it reaches nearly +1.4 deg ... a rather
+sharp or decisive reversal ... The heating rate ... remains under 100 W/cm^2 ... The coefficient
+of lift starts near a value of two ... until it drops and settles near a negative value of -0.5."
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from aeroassist import TransferProblem
+from aeroassist.solvers import (
+    SolveError,
+    Status,
+    solve,
+    solve_collocation,
+    solve_multiple_shooting,
+    solve_shooting,
+)
+
+C2S = (2.0, 1.0, 0.6, 0.0)
+BOUNDS = ((-1.0, 1.0), (-0.5, 1.5))
+
+_cache: dict = {}
+
+
+def solved(c2: float, bounds=None):
+    """solve(problem) with no other argument, cached for the session."""
+    key = (c2, bounds)
+    if key not in _cache:
+        _cache[key] = solve(TransferProblem.report_case(c2, cl_bounds=bounds))
+    return _cache[key]
+
+
+def _e_grid(problem, n=4001):
+    return np.linspace(problem.e1, problem.e2, n)
+
+
+@pytest.mark.parametrize("c2", C2S)
+def test_report_case_solves_with_no_guess_and_shows_section5_features(c2):
+    sol = solved(c2)
+    assert sol.success, sol.message
+    tr = sol.trajectory
+    gamma_deg = np.degrees(tr["gamma"])
+    i_peak = int(np.argmax(gamma_deg))
+    # C_L starts near 2 and ends negative (settling near -0.5; we find about -0.66)
+    assert 1.8 <= tr["C_L"][0] <= 2.2
+    assert -0.9 <= tr["C_L"][-1] <= -0.4
+    # gamma rises to nearly +1.4 deg in the interior, then reverses to the exit value 0.57 deg
+    assert 1.2 <= gamma_deg[i_peak] <= 1.6
+    assert 0 < i_peak < len(gamma_deg) - 1
+    assert gamma_deg[-1] < gamma_deg[i_peak] - 0.5
+    # the speed knee (where the climb begins, at the gamma peak) is near 8.2 km/s
+    assert 8.1 <= tr["V"][i_peak] <= 8.35
+    # the heating rate stays under 100 W/cm^2
+    assert np.max(tr["qdot_w_cm2"]) < 100.0
+    # boundary conditions (27), (28)
+    assert tr["V"][0] == pytest.approx(10.0, abs=1e-9)
+    assert tr["V"][-1] == pytest.approx(8.0, abs=1e-7)
+    assert tr["gamma"][-1] == pytest.approx(0.01, abs=1e-7)
+
+
+@pytest.mark.parametrize("c2", C2S)
+def test_every_solution_is_verified_in_the_time_domain(c2):
+    v = solved(c2).verification
+    assert v["passed"]
+    assert abs(v["exit_V_error"]) <= 1e-5 and abs(v["exit_gamma_error"]) <= 1e-5
+    assert v["dH_de_error"] <= 1e-6
+
+
+def test_cost_sensitivity_to_c2_is_the_drag_integral():
+    """Envelope theorem: dJ/dc2bar = int_{e1}^{e2} de/V along the optimum (eq. 32).
+
+    Two warm-started neighbours of c2bar = 1 give dJ/dc2bar by central differences, an
+    independent check of the optimum's cost (and of the continuation in c2bar)."""
+    base = solved(1.0)
+    d = 1e-3
+    Jp = solve(TransferProblem.report_case(1.0 + d), guess=base).cost
+    Jm = solve(TransferProblem.report_case(1.0 - d), guess=base).cost
+    e, V = base.trajectory["e"], base.trajectory["V"]
+    drag_integral = float(np.sum(0.5 * (1 / V[1:] + 1 / V[:-1]) * np.diff(e)))
+    assert (Jp - Jm) / (2 * d) == pytest.approx(drag_integral, rel=1e-5)
+
+
+@pytest.mark.parametrize("bounds", BOUNDS)
+@pytest.mark.parametrize("c2", C2S)
+def test_bounded_cases_solve_with_saturated_arcs(c2, bounds):
+    sol = solved(c2, bounds)
+    assert sol.success, sol.message
+    C = sol.trajectory["C_L"]
+    lo, hi = bounds
+    assert np.all(C >= lo - 1e-12) and np.all(C <= hi + 1e-12)
+    saturated = np.isclose(C, lo, atol=1e-12) | np.isclose(C, hi, atol=1e-12)
+    assert saturated.any(), "the bounds must be active somewhere (the unbounded C_L leaves them)"
+    # a bounded optimum can never beat the unbounded extremal's cost (to solver accuracy)
+    assert sol.cost >= solved(c2).cost * (1 - 1e-9)
+
+
+@pytest.mark.parametrize("case", [(1.0, None), (0.0, None), (1.0, (-1.0, 1.0)),
+                                  (1.0, (-0.5, 1.5))])
+def test_single_multiple_shooting_and_collocation_agree(case):
+    """J to <= 1e-7 relative and C_L(e) to <= 1e-5 wherever the methods converge."""
+    c2, bounds = case
+    ref = solved(c2, bounds)
+    problem = ref.problem
+    results = {
+        "collocation": solve_collocation(problem, ref, throw=False),
+        "multiple-shooting": solve_multiple_shooting(problem, ref, throw=False),
+        "shooting": solve_shooting(problem, ref, throw=False),
+    }
+    good = {k: s for k, s in results.items() if s.success}
+    assert len(good) >= 2, {k: s.message for k, s in results.items()}
+    e = _e_grid(problem)
+    names = list(good)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            sa, sb = good[a], good[b]
+            assert sa.cost == pytest.approx(sb.cost, rel=1e-7), (a, b)
+            ca = sa.extra["costate_of_e"].control(e)
+            cb = sb.extra["costate_of_e"].control(e)
+            assert np.max(np.abs(ca - cb)) <= 1e-5, (a, b, float(np.max(np.abs(ca - cb))))
+
+
+def test_iteration_counts_from_a_warm_start_stay_small():
+    """Work counters guard regressions: a warm start converges in a few Newton iterations."""
+    ref = solved(1.0)
+    problem = TransferProblem.report_case(1.05)
+    assert solve(problem, method="shooting", guess=ref).nit <= 8
+    assert solve(problem, method="multiple-shooting", guess=ref).nit <= 6
+    assert solve(problem, method="collocation", guess=ref).nit <= 10
+
+
+def test_a_failed_solve_says_so_and_raises():
+    """Single shooting from far-off co-states does not converge: success False, a status from
+    the table, the diagnostics kept; with throw=True it raises SolveError."""
+    problem = TransferProblem.report_case(1.0)
+    bad = solve_shooting(problem, np.array([1.0, 1.0]), max_iter=3, throw=False)
+    assert not bad.success
+    assert bad.status != Status.SUCCESS
+    assert bad.message and bad.nit <= 3
+    with pytest.raises(SolveError) as info:
+        solve_shooting(problem, np.array([1.0, 1.0]), max_iter=3)
+    assert info.value.solution.status == bad.status
+
+
+def test_verification_rejects_a_trajectory_that_misses_the_exit():
+    """A converged-looking trajectory whose control is slightly wrong fails verification."""
+    from aeroassist.solvers.verification import assemble
+
+    ref = solved(1.0)
+    tr = ref.trajectory
+    Z = np.vstack([tr["V"], tr["gamma"], tr["p_V"] * 1.001, tr["p_gamma"]])
+    fake = assemble(ref.problem, method="test", e=tr["e"], Z=Z, J=tr["t"] * 0, t=tr["t"],
+                    converged=True, status=Status.SUCCESS, detail="", nit=0, nfev=0,
+                    residuals={}, started=0.0)
+    assert not fake.success
+    assert fake.status == Status.VERIFICATION_FAILED
+
+
+def test_solution_json_fields(tmp_path):
+    """aeroassist solve writes solution.json with the documented fields and equal arrays."""
+    import json
+
+    from aeroassist.cli import main
+
+    code = main(["solve", "--c2", "1.0", "--out", str(tmp_path)])
+    assert code == 0
+    d = json.loads((tmp_path / "solution.json").read_text())
+    arrays = ("e", "t", "V", "gamma", "C_L", "p_V", "p_gamma", "altitude_km", "qdot_w_cm2",
+              "load_g")
+    n = len(d["e"])
+    assert n > 100 and all(len(d[k]) == n for k in arrays)
+    for k in ("success", "message", "method", "cost", "c1bar", "c2bar", "cl_bounds",
+              "flight_time_s", "min_altitude_km", "peak_qdot_w_cm2", "max_gamma_deg", "exit_V",
+              "exit_gamma", "delta_v2_km_s", "iterations", "solve_time_s"):
+        assert k in d, k
+    assert d["success"] is True and d["cl_bounds"] is None
+    for k in ("exit_V_error", "exit_gamma_error", "exit_radius_error_km"):
+        assert math.isfinite(d["verification"][k])
+    assert d["cost"] == pytest.approx(solved(1.0).cost, rel=1e-7)
