@@ -6,10 +6,11 @@ Not a test (it needs a browser): a way to look at the report as a reader will.  
 that is what the machine has, with a fresh profile, no network services and no GPU.
 
     python scripts/screenshot_report.py aeroassist-study/report.html --out report.png
-    python scripts/screenshot_report.py aeroassist-study/report.html --height 20000
+    python scripts/screenshot_report.py aeroassist-study/report.html --sections
 
-The page is tall; ``--height`` is the window height in CSS pixels (the screenshot is that tall;
-``--split N`` cuts it into pieces of N pixels for viewing).
+The page is tall: a screenshot is one window (``--width`` x ``--height`` CSS pixels) from the top,
+or, with ``--sections``, one per ``<section id=...>`` of the report, written as
+``<out stem>_<id>.png`` (a temporary copy of the page shows that section alone).
 """
 
 from __future__ import annotations
@@ -50,17 +51,21 @@ def screenshot(html: Path, out: Path, *, width: int, height: int, timeout: float
     return out
 
 
-def split(png: Path, piece: int) -> list[Path]:
-    """Cut a tall screenshot into pieces ``piece`` pixels high (for an image viewer)."""
-    import matplotlib.image as mpimg
+def section_ids(html: Path) -> list[str]:
+    """The ids of the report's sections, in page order."""
+    import re
 
-    img = mpimg.imread(png)
-    parts = []
-    for k, top in enumerate(range(0, img.shape[0], piece)):
-        p = png.with_name(f"{png.stem}_{k + 1:02d}.png")
-        mpimg.imsave(p, img[top: top + piece])
-        parts.append(p)
-    return parts
+    return re.findall(r"<section id='([^']+)'>", html.read_text(encoding="utf-8"))
+
+
+def only_section(html: Path, sid: str, folder: Path) -> Path:
+    """A copy of the page (next to the original, so its links resolve) showing one section."""
+    text = html.read_text(encoding="utf-8")
+    style = (f"<style>nav, body > p, body > h1, section {{display:none}} "
+             f"section[id='{sid}'] {{display:block}}</style></head>")
+    p = folder / f".{html.stem}_{sid}.html"
+    p.write_text(text.replace("</head>", style, 1), encoding="utf-8")
+    return p
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,8 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--width", type=int, default=1280, help="window width, px (default 1280)")
     ap.add_argument("--height", type=int, default=2400,
                     help="window height, px: the screenshot's height (default 2400)")
-    ap.add_argument("--split", type=int, default=0, metavar="PX",
-                    help="also cut the screenshot into pieces PX high")
+    ap.add_argument("--sections", action="store_true",
+                    help="also one screenshot from each section heading")
     ap.add_argument("--timeout", type=float, default=120.0, help="seconds (default 120)")
     args = ap.parse_args(argv)
     if not args.report.is_file():
@@ -80,9 +85,16 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or args.report.with_name("report.png")
     screenshot(args.report, out, width=args.width, height=args.height, timeout=args.timeout)
     print(out)
-    if args.split:
-        for p in split(out, args.split):
-            print(p)
+    if args.sections:
+        for sid in section_ids(args.report):
+            page = only_section(args.report, sid, args.report.parent)
+            try:
+                p = out.with_name(f"{out.stem}_{sid}.png")
+                screenshot(page, p, width=args.width, height=args.height,
+                           timeout=args.timeout)
+                print(p)
+            finally:
+                page.unlink()
     return 0
 
 

@@ -558,6 +558,8 @@ register(Command(
 
 # -- aeroassist study --------------------------------------------------------------------------
 STUDY_GROUPS = ("unbounded", "bounded", "heating")
+#: Worker processes that draw the study's figures while it solves.
+STUDY_FIGURE_WORKERS = 1
 
 
 def _float_list(text: str) -> list[float]:
@@ -735,7 +737,7 @@ def _study(args: argparse.Namespace, out: TextIO) -> int:
     import pathlib
     import time
 
-    from .report import write_study
+    from .report import FigureRenderer, write_study
     from .study import SolveOptions, default_cases, run_study, study_summary
 
     base = problem_from_args(args)
@@ -765,15 +767,21 @@ def _study(args: argparse.Namespace, out: TextIO) -> int:
     stream = os.fdopen(progress_fd, "w") if progress_fd is not None else out
     progress = ProgressBar(stream, len(cases))
     t0 = time.perf_counter()
+    renderer = None
     try:
         with _CapturedStderr(log_path):
-            result = run_study(cases, progress=progress.update)
+            # the figures of each case are drawn in a worker process while the next is solved
+            renderer = FigureRenderer(folder, dpi=args.dpi, workers=STUDY_FIGURE_WORKERS,
+                                      vector_format=None if args.vector == "none"
+                                      else args.vector)
+            result = run_study(cases, progress=progress.update, on_case=renderer.submit_case)
             progress.phase("writing the figures, CSVs, summary.json and report.html")
             files = write_study(
-                result, folder, vector_format=None if args.vector == "none" else args.vector,
-                dpi=args.dpi,
+                result, folder, renderer=renderer,
                 on_figure=lambda i, n, stem: progress.phase(f"figure {i + 1}/{n}: {stem}"))
     finally:
+        if renderer is not None:
+            renderer.close()
         progress.close()
         if progress_fd is not None:
             stream.flush()
@@ -860,6 +868,351 @@ register(Command(
     examples=("aeroassist study",
               "aeroassist study --config examples/us1976_low_ld.toml --out us1976-study",
               "aeroassist study --groups unbounded --c2 1 --coarse --out quick"),
+))
+
+
+# -- aeroassist guide and aeroassist montecarlo ------------------------------------------------
+GUIDANCE_LAWS = ("open-loop", "stored", "closed-loop")
+
+
+def _guidance_common_arguments(parser: argparse.ArgumentParser) -> None:
+    add_config_option(parser)
+    parser.add_argument("--law", choices=GUIDANCE_LAWS, required=True,
+                        help="open-loop: the nominal optimal C_L(e); stored: a table of optima "
+                             "over the density bias, interpolated at the bias estimated from the "
+                             "measured drag; closed-loop: re-solve the remaining optimal pass "
+                             "every --update-interval seconds from the current state")
+    parser.add_argument("--model", choices=("planar", "full"), default="planar",
+                        help="truth equations: planar (7)-(9) (default) or full (1)-(6) over "
+                             "the rotating Earth")
+    parser.add_argument("--update-interval", metavar="S", type=positive_float, default=5.0,
+                        help="seconds between guidance updates (stored, closed-loop; default 5)")
+
+
+def _guidance_law(args: argparse.Namespace):
+    from .guidance import law_from_name
+
+    if args.law == "open-loop":
+        return law_from_name("open-loop")
+    return law_from_name(args.law, update_interval_s=args.update_interval)
+
+
+def _guidance_design(problem, law, out: TextIO):
+    from .guidance import design
+
+    biases = getattr(law, "biases", None)
+    sys.stderr.write(f"{PROG}: nominal optimal pass{' and stored table' if biases else ''} "
+                     f"(solved once, then loaded from the cache)\n")
+    return design(problem, table_biases=biases)
+
+
+def _guide_arguments(parser: argparse.ArgumentParser) -> None:
+    _guidance_common_arguments(parser)
+    parser.add_argument("--seed", metavar="N", type=int, default=None,
+                        help="draw the dispersions of Monte Carlo sample --sample of a run with "
+                             "seed N (the montecarlo defaults); the options below override "
+                             "single values. Without --seed the flight is nominal except for "
+                             "the options given")
+    parser.add_argument("--sample", metavar="I", type=int, default=0,
+                        help="the Monte Carlo sample index with --seed (default 0)")
+    parser.add_argument("--density-bias", metavar="X", type=positive_float, default=None,
+                        help="true/model density factor (1.2 = 20 %% denser)")
+    parser.add_argument("--scale-height-error", metavar="X", type=finite_float, default=None,
+                        help="relative scale-height error (0.1 = 10 %% larger)")
+    parser.add_argument("--profile-rms", metavar="X", type=finite_float, default=None,
+                        help="rms of the random density profile (0.1 = 10 %%); its seed is "
+                             "--seed (0 without)")
+    parser.add_argument("--cd0-scale", metavar="X", type=positive_float, default=None,
+                        help="true C_D0 / model C_D0")
+    parser.add_argument("--k-scale", metavar="X", type=positive_float, default=None,
+                        help="true K / model K")
+    parser.add_argument("--entry-gamma-error", metavar="DEG", type=finite_float, default=None,
+                        help="entry flight-path angle error, deg")
+    parser.add_argument("--entry-speed-error", metavar="KM_S", type=finite_float, default=None,
+                        help="entry speed error, km/s")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="also write DIR/flight.json (summary, every guidance update, the "
+                             "trajectory)")
+    add_json_option(parser)
+
+
+def _guide_dispersion(args: argparse.Namespace):
+    import dataclasses
+
+    from .guidance import Dispersion, DispersionModel
+
+    if args.seed is not None:
+        if args.seed < 0 or args.sample < 0:
+            raise UserError(f"--seed {args.seed} --sample {args.sample}: must be >= 0")
+        d = DispersionModel().sample_index(args.seed, args.sample)
+    else:
+        d = Dispersion()
+    changes = {}
+    for opt, field in (("density_bias", "density_bias"),
+                       ("scale_height_error", "scale_height_error"),
+                       ("profile_rms", "profile_rms"), ("cd0_scale", "cd0_scale"),
+                       ("k_scale", "k_scale"), ("entry_speed_error", "entry_speed_error_km_s")):
+        v = getattr(args, opt)
+        if v is not None:
+            changes[field] = v
+    if args.entry_gamma_error is not None:
+        changes["entry_gamma_error_rad"] = args.entry_gamma_error * DEG
+    if args.profile_rms is not None and args.seed is None:
+        changes["profile_seed"] = 0
+    return dataclasses.replace(d, **changes) if changes else d
+
+
+def _guide(args: argparse.Namespace, out: TextIO) -> int:
+    import pathlib
+
+    from .guidance import TruthSettings, fly
+
+    problem = problem_from_args(args)
+    dispersion = _guide_dispersion(args)
+    law = _guidance_law(args)
+    des = _guidance_design(problem, law, out)
+    result = fly(des, law, dispersion, settings=TruthSettings(model=args.model))
+    s = result.summary()
+    nominal_dv2 = des.delta_v2_km_s
+    data = {"config": config_label(args), "law": law.describe(), "truth_model": args.model,
+            "dispersion": dispersion.as_dict(), **s,
+            "nominal_delta_v2_km_s": nominal_dv2,
+            "nominal_exit_V_km_s": des.summary["exit_V"],
+            "nominal_exit_gamma_rad": des.summary["exit_gamma"]}
+    if args.out is not None:
+        folder = pathlib.Path(args.out)
+        folder.mkdir(parents=True, exist_ok=True)
+        full = dict(data, updates=[u.as_dict() for u in result.updates],
+                    trajectory={k: np.asarray(v).tolist() for k, v in result.trajectory.items()})
+        path = folder / "flight.json"
+        path.write_text(json.dumps(_jsonable(full), indent=1, allow_nan=False) + "\n")
+        data["flight_json"] = str(path)
+    meaning = {"exit": "left the atmosphere", "skip": "left the atmosphere too fast (skip-out)",
+               "impact": "fell below the floor altitude", "timeout": "still in the atmosphere",
+               "diverged": "the truth integration failed"}
+    t = Table()
+    t.section(f"Guided pass: {law.name} ({args.model} truth, {config_label(args)})")
+    d = dispersion
+    t.row("density bias", _f(d.density_bias), "true/model")
+    t.row("scale-height error", _f(d.scale_height_error), "relative")
+    t.row("density profile rms", _f(d.profile_rms), f"(seed {d.profile_seed})")
+    t.row("C_D0, K scale", f"{d.cd0_scale:.4f}, {d.k_scale:.4f}")
+    t.row("entry errors", f"{d.entry_speed_error_km_s * 1e3:.2f} m/s, "
+          f"{d.entry_gamma_error_rad / DEG:.4f}", "deg")
+    t.section("Outcome")
+    t.row("outcome", result.outcome, meaning[result.outcome])
+    t.row("flight time", _f(s["flight_time_s"], 2), "s")
+    t.row("exit speed error", _f(s["exit_V_error"] * 1e3, 4), "m/s")
+    t.row("exit flight-path angle error", _f(s["exit_gamma_error"] * 1e3, 5), "mrad")
+    t.row("exit orbit apogee altitude", _f(s["apogee_altitude_km"], 2), "km")
+    t.row("dV2 to circularise there", _f(s["delta_v2_km_s"] * 1e3, 3), "m/s")
+    t.row("dV2 - nominal dV2", _f(s["delta_v2_error_km_s"] * 1e3, 3),
+          f"m/s (nominal {nominal_dv2 * 1e3:.3f})")
+    t.row("peak heating rate", _f(s["peak_qdot_w_cm2"], 2), "W/cm^2")
+    t.row("peak load factor", _f(s["peak_load_g"], 3), "g")
+    t.row("minimum altitude", _f(s["min_altitude_km"], 2), "km")
+    if result.updates:
+        t.section("Guidance updates")
+        t.row("updates", str(s["updates"]))
+        if law.name == "closed-loop":
+            t.row("failed (last good plan kept)", str(s["failed_updates"]))
+            t.row("median Newton iterations", _f(s["median_update_iterations"], 1))
+        t.row("median update time", _f(s["median_update_time_s"] * 1e3, 2), "ms")
+        t.row("last density factor estimate", _f(result.updates[-1].density_factor, 4))
+    if args.out is not None:
+        t.section("Files")
+        t.row("flight", data["flight_json"])
+    emit(args, out, data, t)
+    return EXIT_OK
+
+
+register(Command(
+    name="guide",
+    help="fly one guided pass through a dispersed atmosphere",
+    description=(
+        "Fly the pass in the time domain through an atmosphere and a vehicle that are not the "
+        "model's -- density bias, scale-height error, a random density profile, C_D0 and K "
+        "errors, entry errors -- with one guidance law: the nominal optimal C_L(e) (open-loop), "
+        "a table of optima over the density bias interpolated at the bias estimated from the "
+        "measured drag (stored), or re-solving the remaining optimal pass every few seconds "
+        "from the current state with the density model fitted to the measured drag "
+        "(closed-loop; a failed re-solve keeps the last good plan). Prints the exit errors, the "
+        "apogee and dV2 they imply, the peak heating rate and load, and the guidance updates."
+    ),
+    add_arguments=_guide_arguments,
+    run=_guide,
+    examples=("aeroassist guide --law closed-loop --density-bias 1.2",
+              "aeroassist guide --law stored --seed 3 --sample 17 --json"),
+))
+
+
+def _montecarlo_arguments(parser: argparse.ArgumentParser) -> None:
+    _guidance_common_arguments(parser)
+    parser.add_argument("--samples", metavar="N", type=int, required=True,
+                        help="number of dispersed flights")
+    parser.add_argument("--seed", metavar="N", type=int, default=1,
+                        help="run seed; sample i draws from numpy default_rng([seed, i]) "
+                             "(default 1)")
+    parser.add_argument("--workers", metavar="K", type=int, default=1,
+                        help="1 (default): in this process; K > 1: a local dask.distributed "
+                             "cluster of K processes")
+    parser.add_argument("--scheduler", metavar="ADDR", default=None,
+                        help="run on the dask.distributed scheduler at ADDR instead")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run stored in --out (same law, seed, dispersions); "
+                             "samples already stored are not recomputed")
+    parser.add_argument("--out", metavar="DIR", default="aeroassist-montecarlo",
+                        help="folder for montecarlo.json, samples.sqlite, the figures and "
+                             "index.html (default ./aeroassist-montecarlo)")
+    parser.add_argument("--density-bias-range", metavar="X", type=finite_float, default=0.3,
+                        help="density bias uniform in 1 +- X (default 0.3)")
+    parser.add_argument("--scale-height-range", metavar="X", type=finite_float, default=0.1,
+                        help="scale-height error uniform in +- X (default 0.1)")
+    parser.add_argument("--profile-rms", metavar="X", type=finite_float, default=0.1,
+                        help="rms of the random density profile, wavelengths 10-60 km "
+                             "(default 0.1)")
+    parser.add_argument("--cd0-range", metavar="X", type=finite_float, default=0.1,
+                        help="C_D0 scale uniform in 1 +- X (default 0.1)")
+    parser.add_argument("--k-range", metavar="X", type=finite_float, default=0.1,
+                        help="K scale uniform in 1 +- X (default 0.1)")
+    parser.add_argument("--entry-gamma-range", metavar="DEG", type=finite_float, default=0.1,
+                        help="entry flight-path angle error uniform in +- DEG (default 0.1)")
+    parser.add_argument("--entry-speed-range", metavar="KM_S", type=finite_float, default=0.0,
+                        help="entry speed error uniform in +- KM_S (default 0)")
+    parser.add_argument("--no-plots", action="store_true",
+                        help="write montecarlo.json and the store only")
+    add_json_option(parser)
+
+
+class _SampleProgress:
+    """Samples done, rate and remaining time: one redrawn line on a terminal, else a line every
+    tenth of the run."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+        self.tty = stream.isatty()
+        self._last = -1
+
+    def __call__(self, p) -> None:
+        rate = f"{p.rate:.2f} samples/s" if math.isfinite(p.rate) else "-- samples/s"
+        eta = (f"{p.remaining_s / 60:.1f} min left" if math.isfinite(p.remaining_s)
+               else "-- left")
+        n = 24
+        filled = round(n * p.done / max(p.total, 1))
+        line = (f"[{'#' * filled}{'-' * (n - filled)}] {p.done}/{p.total} samples  {rate}  "
+                f"{eta}" + (f"  ({p.resumed} resumed)" if p.resumed else ""))
+        if self.tty:
+            self.stream.write("\r\x1b[2K" + line)
+            if p.done >= p.total:
+                self.stream.write("\n")
+        else:
+            step = max(p.total // 10, 1)
+            if p.done // step != self._last or p.done >= p.total:
+                self._last = p.done // step
+                self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+def _montecarlo(args: argparse.Namespace, out: TextIO) -> int:
+    import base64
+    import io
+    import pathlib
+
+    from .guidance import DispersionModel, TruthSettings
+    from .guidance.monte_carlo import MonteCarloSpec, run_montecarlo
+    from .guidance.page import montecarlo_html
+    from .guidance.plots import exit_scatter_figure, fan_figure, histograms_figure
+    from .guidance.store import SampleStore, StoreError
+
+    if args.samples < 1:
+        raise UserError(f"--samples {args.samples}: must be >= 1")
+    if args.workers < 1:
+        raise UserError(f"--workers {args.workers}: must be >= 1")
+    if args.seed < 0:
+        raise UserError(f"--seed {args.seed}: must be >= 0")
+    dispersions = DispersionModel(
+        density_bias=args.density_bias_range, scale_height_error=args.scale_height_range,
+        profile_rms=args.profile_rms, cd0=args.cd0_range, k=args.k_range,
+        entry_gamma_deg=args.entry_gamma_range, entry_speed_km_s=args.entry_speed_range)
+    problem = problem_from_args(args)
+    law = _guidance_law(args)
+    des = _guidance_design(problem, law, out)
+    spec = MonteCarloSpec(des, law, dispersions, args.seed, TruthSettings(model=args.model))
+    folder = pathlib.Path(args.out)
+    store_path = folder / "samples.sqlite"
+    try:
+        stats = run_montecarlo(spec, args.samples, store_path, workers=args.workers,
+                               scheduler=args.scheduler, resume=args.resume,
+                               progress=_SampleProgress(sys.stderr))
+    except StoreError as exc:
+        raise UserError(str(exc)) from None
+    files = {"montecarlo_json": folder / "montecarlo.json", "store": store_path}
+    if not args.no_plots:
+        with SampleStore(store_path, spec.definition(), resume=True) as store:
+            rows = [r for r in store.rows(trajectories=True) if r["idx"] < args.samples]
+        title = f"{law.name}, {len(rows)} flights, seed {args.seed}"
+        figs = [("histograms.png", "Exit errors, dV2 against the nominal, apogee altitude, "
+                 "peak heating rate and load", histograms_figure(rows, title=title)),
+                ("exit_scatter.png", "Exit speed error against exit flight-path angle error",
+                 exit_scatter_figure(rows, title=title)),
+                ("fan.png", "Trajectory fan: altitude against time and speed",
+                 fan_figure(rows, title=title))]
+        embedded = []
+        for name, caption, fig in figs:
+            buf = io.BytesIO()
+            fig.savefig(buf, format="png", dpi=100)
+            (folder / name).write_bytes(buf.getvalue())
+            embedded.append((name, caption, base64.b64encode(buf.getvalue()).decode()))
+            files[name.removesuffix(".png")] = folder / name
+        (folder / "index.html").write_text(montecarlo_html(stats, embedded))
+        files["html"] = folder / "index.html"
+    stats["files"] = {k: str(v) for k, v in files.items()}
+    files["montecarlo_json"].write_text(json.dumps(_jsonable(stats), indent=1,
+                                                   allow_nan=False) + "\n")
+    g = stats["guidance_updates"]
+    t = Table()
+    t.section(f"Monte Carlo: {law.name}, {stats['samples']} flights, seed {args.seed} "
+              f"({args.model} truth)")
+    for k in ("exit", "skip", "impact", "timeout", "diverged"):
+        t.row(f"{k} fraction", _f(stats[f"{k}_fraction"], 4))
+    t.row("|dV2 - nominal| <= 20 m/s", _f(stats["dv2_within_20ms_fraction"], 4))
+    t.row("peak heating rate < 100 W/cm^2", _f(stats["qdot_under_100_fraction"], 4))
+    for key, scale, unit in (("exit_V_error", 1e3, "m/s"), ("exit_gamma_error", 1e3, "mrad"),
+                             ("delta_v2_km_s", 1e3, "m/s"), ("peak_qdot_w_cm2", 1.0, "W/cm^2"),
+                             ("peak_load_g", 1.0, "g")):
+        st = stats[key]
+        vals = ", ".join("nan" if st[m] is None else f"{st[m] * scale:.4g}"
+                         for m in ("mean", "std", "p99"))
+        t.row(f"{key} mean, std, p99", vals, unit)
+    if g["count"]:
+        t.row("guidance updates (failed)", f"{g['count']} ({g['failed']})")
+        t.row("median update time", _f(g["median_time_s"] * 1e3, 2), "ms")
+    if "storage_bytes" in stats:
+        t.row("stored table", str(stats["storage_bytes"]), "bytes")
+    t.section("Files")
+    for k, v in stats["files"].items():
+        t.row(k, v)
+    emit(args, out, stats, t)
+    return EXIT_OK
+
+
+register(Command(
+    name="montecarlo",
+    help="Monte Carlo of a guidance law over dispersions (Dask; resumable store)",
+    description=(
+        "Fly N dispersed passes with a guidance law (see 'aeroassist guide') and write "
+        "montecarlo.json (outcome fractions; mean, std and 99th percentile of the exit errors, "
+        "dV2, peak heating rate and load; the guidance updates), samples.sqlite (one row per "
+        "flight, written as flights finish), histograms, an exit-state scatter, a trajectory "
+        "fan and index.html. Sample i draws its dispersions from numpy default_rng([seed, i]), "
+        "so results do not depend on the number of workers. Runs in this process, on a local "
+        "dask.distributed cluster (--workers K) or on a scheduler (--scheduler ADDR); an "
+        "interrupted run continues with --resume and recomputes nothing stored."
+    ),
+    add_arguments=_montecarlo_arguments,
+    run=_montecarlo,
+    examples=("aeroassist montecarlo --law closed-loop --samples 200 --workers 2",
+              "aeroassist montecarlo --law open-loop --samples 1000 --out mc-ol --resume"),
 ))
 
 

@@ -141,9 +141,17 @@ def trajectory_figure(curves: Sequence[Curve], *, x: str = "t", title: str = "",
         raise ValueError("trajectory_figure: no curve to draw")
     ncol = 4
     nrow = math.ceil(len(panels) / ncol)
-    fig = Figure(figsize=(3.6 * ncol, 2.9 * nrow + 0.9), layout="constrained")
-    fig.get_layout_engine().set(w_pad=0.06, h_pad=0.06)
-    axes = fig.subplots(nrow, ncol, squeeze=False).ravel()
+    width = 3.6 * ncol
+    legend_cols = _legend_columns([c.label for c in curves], width - 0.4)
+    legend_rows = math.ceil(len(curves) / legend_cols)
+    # A fixed layout (inches chosen for these labels) instead of constrained layout, which
+    # costs a third of the drawing time; panels share the time/energy axis within a column.
+    height = 2.6 * nrow + 0.55 + 0.62 + 0.2 * legend_rows
+    fig = Figure(figsize=(width, height))
+    gs = fig.add_gridspec(nrow, ncol, left=0.72 / width, right=1.0 - 0.12 / width,
+                          bottom=(0.62 + 0.2 * legend_rows) / height, top=1.0 - 0.5 / height,
+                          wspace=0.36, hspace=0.1)
+    axes = np.asarray(gs.subplots(sharex=True, squeeze=False)).ravel()
     drawn: dict[str, list[tuple[float, str, str]]] = {}
     for c in curves:
         tr = c.solution.trajectory
@@ -166,8 +174,11 @@ def trajectory_figure(curves: Sequence[Curve], *, x: str = "t", title: str = "",
                 ax.axhline(value, color=c.color, linestyle=":", linewidth=1.1)
     for ax, p in zip(axes, panels):
         _label_limits(ax, drawn.get(p.key, []))
-    for ax, p in zip(axes, panels):
-        ax.set_xlabel(_X[x])
+    for k, (ax, p) in enumerate(zip(axes, panels)):
+        if k >= len(panels) - ncol:  # the bottom row carries the shared axis's label
+            ax.set_xlabel(_X[x])
+        else:
+            ax.tick_params(labelbottom=False)
         ax.set_ylabel(p.label)
         ax.grid(True, linewidth=0.4, alpha=0.5)
         ax.tick_params(labelsize=8)
@@ -176,11 +187,18 @@ def trajectory_figure(curves: Sequence[Curve], *, x: str = "t", title: str = "",
     for ax in axes[len(panels):]:
         ax.set_visible(False)
     handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 4),
-               fontsize=8.5, frameon=False)
+    fig.legend(handles, labels, loc="lower center", bbox_to_anchor=(0.5, 0.04 / height),
+               ncol=legend_cols, fontsize=8.5, frameon=False)
     if title:
-        fig.suptitle(title, fontsize=11)
+        fig.suptitle(title, fontsize=11, y=1.0 - 0.12 / height, va="top")
     return fig
+
+
+def _legend_columns(labels: Sequence[str], width_in: float, fontsize: float = 8.5) -> int:
+    """As many legend columns as fit in ``width_in`` inches (entries as wide as the longest)."""
+    longest = max(len(t) for t in labels)
+    entry = longest * 0.55 * fontsize / 72.0 + 0.75  # text (mean glyph ~0.55 em) + handle, gaps
+    return max(1, min(len(labels), 4, int(width_in // entry)))
 
 
 def _label_limits(ax, limits: list[tuple[float, str, str]]) -> None:

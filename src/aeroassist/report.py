@@ -37,6 +37,7 @@ from .study import GROUPS, NUMBER_FIELDS, CaseResult, StudyResult, study_summary
 __all__ = [
     "CSV_COLUMNS",
     "FORMATS",
+    "FigureRenderer",
     "StudyFiles",
     "figure_specs",
     "problem_parameters",
@@ -162,16 +163,47 @@ def write_solution_csv(solution, path: str | Path) -> Path:
 # Figures
 # =============================================================================================
 @dataclass(frozen=True)
+class CurveData:
+    """What a figure needs of a solution (picklable: a figure can be drawn in another process)."""
+
+    label: str
+    solution: Any
+    color: str
+    linestyle: str
+    costates: bool
+
+    def curve(self) -> plots.Curve:
+        return plots.Curve(self.label, self.solution, color=self.color,
+                           linestyle=self.linestyle, costates=self.costates)
+
+
+@dataclass(frozen=True)
 class FigureSpec:
-    """A figure to draw: file stem, caption, the section it belongs to, and how to draw it."""
+    """A figure to draw: file stem, caption, the report section it belongs to, and its content
+    (``kind`` "trajectory" against ``x`` = "t" or "e", or "altitude_speed")."""
 
     stem: str
     caption: str
     section: str
-    draw: Callable[[], Any]
+    kind: str
+    title: str
+    curves: tuple[CurveData, ...]
+    x: str = "t"
+
+    def draw(self):
+        curves = [c.curve() for c in self.curves]
+        if self.kind == "altitude_speed":
+            return plots.altitude_speed_figure(curves, title=self.title)
+        return plots.trajectory_figure(curves, x=self.x, title=self.title)
 
 
-def _case_curves(c: CaseResult) -> list[plots.Curve]:
+def _light(sol):
+    """The solution without what a figure does not need (compiled functions, dense outputs)."""
+    keep = {k: sol.extra[k] for k in ("min_peak_qdot_w_cm2",) if k in sol.extra}
+    return dataclasses.replace(sol, extra=keep, verification={})
+
+
+def _case_curves(c: CaseResult) -> tuple[CurveData, ...]:
     curves = []
     for which, name, style, color in (
             ("indirect", "indirect", "-", plots.COLORS[0]),
@@ -180,58 +212,57 @@ def _case_curves(c: CaseResult) -> list[plots.Curve]:
         sol = getattr(c, which)
         if sol is not None and sol.success:
             how = "" if sol.method in (which, which.replace("_", "-")) else f" ({sol.method})"
-            curves.append(plots.Curve(f"{name}{how}, J = {sol.cost:.6f}", sol,
-                                      color=color, linestyle=style,
-                                      costates=c.case.objective == "cost"))
-    return curves
+            curves.append(CurveData(f"{name}{how}, J = {sol.cost:.6f}", _light(sol), color,
+                                    style, c.case.objective == "cost"))
+    return tuple(curves)
 
 
-def figure_specs(result: StudyResult) -> list[FigureSpec]:
-    """The figures of a study: per successful case and per group of cases (overlays)."""
+def case_figure_specs(c: CaseResult) -> list[FigureSpec]:
+    """The figures of one case (none when it failed)."""
+    if not c.success:
+        return []
+    t = c.case.title
+    curves = _case_curves(c)
+    specs = [FigureSpec(
+        f"{c.name}_{'time' if x == 't' else 'energy'}",
+        f"{t}: the optimal pass {what} (indirect solid, direct dashed, direct in the time "
+        "domain dotted; thin dotted lines are the limits that apply"
+        + ("; the co-states of this min-max case belong to its peak objective and are not "
+           "drawn" if c.case.objective != "cost" else "") + ").",
+        f"case-{c.name}", "trajectory", t, curves, x)
+        for x, what in (("t", "against time"), ("e", "against energy"))]
+    specs.append(FigureSpec(f"{c.name}_altitude_speed", f"{t}: altitude against speed.",
+                            f"case-{c.name}", "altitude_speed", t, curves))
+    return specs
+
+
+def group_figure_specs(result: StudyResult) -> list[FigureSpec]:
+    """The overlays: one figure set per group of cases, one line per successful case."""
     specs: list[FigureSpec] = []
     for gname, members in result.groups().items():
         ok = [c for c in members if c.success]
-        if len(ok) < 1:
+        if not ok:
             continue
         title = GROUPS.get(gname, gname)
-
-        def overlay(ok=ok):
-            return [plots.Curve(c.case.title, c.solution, color=plots.COLORS[i % 8],
-                                costates=c.case.objective == "cost")
-                    for i, c in enumerate(ok)]
-
+        curves = tuple(CurveData(c.case.title, _light(c.solution), plots.COLORS[i % 8], "-",
+                                 c.case.objective == "cost") for i, c in enumerate(ok))
         for x, what in (("t", "against time"), ("e", "against energy")):
             specs.append(FigureSpec(
                 f"overlay_{gname}_{'time' if x == 't' else 'energy'}",
-                f"{title}: V, γ, altitude, Q̇, C_L, load factor and co-states {what}, "
-                "one line per case (the answering method of each; the co-states of a "
-                "min-max case belong to its peak objective and are not drawn).",
-                f"group-{gname}",
-                lambda ov=overlay, x=x, t=title: plots.trajectory_figure(ov(), x=x, title=t)))
+                f"{title}: V, γ, altitude, Q̇, C_L, load factor and co-states {what}, one line "
+                "per case (the answering method of each; the co-states of a min-max case "
+                "belong to its peak objective and are not drawn).", f"group-{gname}",
+                "trajectory", title, curves, x))
         specs.append(FigureSpec(
             f"overlay_{gname}_altitude_speed",
             f"{title}: altitude against speed, with the entry (○), exit (□) and lowest (▽) "
-            "points.", f"group-{gname}",
-            lambda ov=overlay, t=title: plots.altitude_speed_figure(ov(), title=t)))
-    for c in result.cases:
-        if not c.success:
-            continue
-        t = c.case.title
-
-        def curves(c=c):
-            return _case_curves(c)
-
-        for x, what in (("t", "against time"), ("e", "against energy")):
-            specs.append(FigureSpec(
-                f"{c.name}_{'time' if x == 't' else 'energy'}",
-                f"{t}: the optimal pass {what} (indirect solid, direct dashed, direct in the "
-                "time domain dotted; thin dotted lines are the limits that apply).",
-                f"case-{c.name}",
-                lambda cv=curves, x=x, t=t: plots.trajectory_figure(cv(), x=x, title=t)))
-        specs.append(FigureSpec(
-            f"{c.name}_altitude_speed", f"{t}: altitude against speed.", f"case-{c.name}",
-            lambda cv=curves, t=t: plots.altitude_speed_figure(cv(), title=t)))
+            "points.", f"group-{gname}", "altitude_speed", title, curves))
     return specs
+
+
+def figure_specs(result: StudyResult) -> list[FigureSpec]:
+    """Every figure of a study: the overlays per group, then the figures of each case."""
+    return group_figure_specs(result) + [s for c in result.cases for s in case_figure_specs(c)]
 
 
 def _save(fig, folder: Path, stem: str, vector: str | None, dpi: int) -> tuple[bytes, list[Path]]:
@@ -258,6 +289,72 @@ def _save(fig, folder: Path, stem: str, vector: str | None, dpi: int) -> tuple[b
             fig.savefig(p, format=vector)
         paths.append(p)
     return png, paths
+
+
+def render_figure(spec: FigureSpec, folder: Path, vector: str | None,
+                  dpi: int) -> tuple[str, bytes, list[Path]]:
+    """Draw and save one figure; returns ``(stem, PNG bytes, paths written)``."""
+    png, paths = _save(spec.draw(), Path(folder), spec.stem, vector, dpi)
+    return spec.stem, png, paths
+
+
+class FigureRenderer:
+    """Draws a study's figures, in worker processes while the study is still solving.
+
+    ``submit_case`` queues a case's figures as soon as it is solved (pass it as ``on_case`` to
+    :func:`~aeroassist.study.run_study`); :func:`write_study` queues the overlays and collects
+    everything.  With ``workers=0`` the figures are drawn in this process, when collected.
+    """
+
+    def __init__(self, folder: str | Path, *, vector_format: str | None = "svg", dpi: int = 110,
+                 workers: int = 1) -> None:
+        if vector_format not in ("svg", "pdf", None):
+            raise ValueError(f"vector_format = {vector_format!r}: must be 'svg', 'pdf' or None")
+        self.folder = Path(folder) / "figures"
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.vector, self.dpi = vector_format, int(dpi)
+        self._pool = None
+        if workers > 0:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            self._pool = ProcessPoolExecutor(max_workers=workers,
+                                             mp_context=multiprocessing.get_context("spawn"))
+        self._jobs: dict[str, tuple[FigureSpec, Any]] = {}
+
+    def submit(self, spec: FigureSpec) -> None:
+        if spec.stem in self._jobs:
+            return
+        fut = (self._pool.submit(render_figure, spec, self.folder, self.vector, self.dpi)
+               if self._pool is not None else None)
+        self._jobs[spec.stem] = (spec, fut)
+
+    def submit_case(self, case: CaseResult) -> None:
+        for spec in case_figure_specs(case):
+            self.submit(spec)
+
+    def collect(self, specs: Sequence[FigureSpec],
+                on_figure: Callable[[int, int, str], None] | None = None):
+        """Yield ``(spec, png, paths)`` for ``specs`` in order, drawing what is not queued."""
+        for spec in specs:
+            self.submit(spec)
+        try:
+            for k, spec in enumerate(specs):
+                if on_figure is not None:
+                    on_figure(k, len(specs), spec.stem)
+                _, fut = self._jobs[spec.stem]
+                if fut is None:
+                    _, png, paths = render_figure(spec, self.folder, self.vector, self.dpi)
+                else:
+                    _, png, paths = fut.result()
+                yield spec, png, paths
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
 
 # =============================================================================================
@@ -302,9 +399,10 @@ def problem_parameters(problem) -> list[dict[str, Any]]:
         "Q̇ = A ρ^½ V³, eq. (29)")
     if hasattr(h, "nose_radius_m"):
         row("Heating", "nose radius", "R_n", h.nose_radius_m, "m")
-    for name, s in (("Entry", problem.entry), ("Exit", problem.exit)):
-        row(name, "speed", f"V_{name[:2].lower()}", s.speed_km_s, "km/s")
-        row(name, "flight-path angle", f"γ_{name[:2].lower()}", s.gamma_deg, "deg",
+    for name, s, sub in (("Entry", problem.entry, "h"), ("Exit", problem.exit, "ℓ")):
+        # the report's symbols in (27)-(28): V_h, γ_h at entry, V_ℓ, γ_ℓ at exit
+        row(name, "speed", f"V_{sub}", s.speed_km_s, "km/s")
+        row(name, "flight-path angle", f"γ_{sub}", s.gamma_deg, "deg",
             f"{s.gamma_rad:.6g} rad")
     row("Energy", "entry energy e1 = μ/r_a − V²/2", "e1", problem.e1, "km^2/s^2")
     row("Energy", "exit energy e2", "e2", problem.e2, "km^2/s^2")
@@ -395,7 +493,7 @@ def render_html(summary: Mapping[str, Any], images: Mapping[str, Sequence[tuple[
                else "<span class='bad'>NOT every case succeeded or agreed: see the red boxes"
                     "</span>")
     w(f"<p>{verdict}. aeroassist {_esc(summary['aeroassist_version'])}, started "
-      f"{_esc(summary['started'])}, {len(cases)} cases in "
+      f"{_esc(summary['started'])}, {len(cases)} cases solved in "
       f"{summary['total_time_s']:.1f} s. Numbers in this page are those of "
       "<code>summary.json</code>.</p>")
     w("<p>The report <i>Optimal Aeroassisted Coplanar Orbital Transfer Using an Energy Model</i> "
@@ -436,7 +534,8 @@ def render_html(summary: Mapping[str, Any], images: Mapping[str, Sequence[tuple[
     w("<h2 id='overview'>All cases</h2><div class='wide'><table><tr><th>#</th><th>case</th>"
       "<th>status</th><th>method</th>")
     cols = ("J", "flight_time_s", "min_altitude_km", "peak_qdot_w_cm2", "max_gamma_deg",
-            "C_L_min", "C_L_max", "delta_v2_km_s", "aeroassisted_total_km_s")
+            "C_L_min", "C_L_max", "delta_v1_km_s", "delta_v2_km_s", "aeroassisted_total_km_s",
+            "hohmann_total_km_s")
     for k in cols:
         u = summary["units"][k]
         w(f"<th>{_esc(_LABELS[k])}{' (' + _unit(u) + ')' if u else ''}</th>")
@@ -449,6 +548,9 @@ def render_html(summary: Mapping[str, Any], images: Mapping[str, Sequence[tuple[
             w(_num(c["numbers"][k], f"cases.{i}.numbers.{k}", FORMATS[k]))
         w("</tr>")
     w("</table></div>")
+    w("<p class='note'>ΔV1 and ΔV2 follow from the orbits and the exit state, which every case "
+      "meets, so they are the same for every case that reaches its exit state; the optimisation "
+      "decides how the pass gets there (J, heating, loads).</p>")
     # -- cross-check
     w("<h2 id='crosscheck'>Cross-check of J</h2>")
     w("<p>J by the indirect method (the necessary conditions), by the direct method (Radau "
@@ -477,11 +579,15 @@ def render_html(summary: Mapping[str, Any], images: Mapping[str, Sequence[tuple[
                    if not c["success"] else "one value only")
         w(f"<td>{verdict}</td></tr>")
     w("</table></div>")
-    why = [f"{c['title']}: {n}" for c in cases for n in c["notes"]
-           if n.startswith(("direct", "indirect method: not applicable"))]
+    why: dict[str, list[str]] = {}
+    for i, c in enumerate(cases):
+        for n in c["notes"]:
+            if n.startswith(("direct", "indirect method: not")):
+                why.setdefault(n, []).append(str(i + 1))
     if why:
-        w("<p class='note'>Where a column is empty: " + "; ".join(_esc(n) for n in
-                                                                  dict.fromkeys(why)) + ".</p>")
+        w("<p class='note'>Where a column is empty: " + "; ".join(
+            f"{_esc(n)} (case{'s' if len(k) > 1 else ''} {', '.join(k)})"
+            for n, k in why.items()) + ".</p>")
     # -- checks
     w("<h2 id='checks'>Consistency checks</h2><table><tr><th>check</th><th>values</th>"
       "<th>result</th></tr>")
@@ -501,12 +607,28 @@ def render_html(summary: Mapping[str, Any], images: Mapping[str, Sequence[tuple[
     # -- cases
     for i, c in enumerate(cases):
         _case_html(w, i, c, images.get(f"case-{c['name']}", ()))
-    w("<h2>Files</h2><p>In the same folder: <code>summary.json</code> (every number above), "
-      "<code>trajectories/*.csv</code> (one per successful solution: e, t, V, γ, C_L, co-states, "
-      "altitude, Q̇, load factor, dynamic pressure), <code>figures/*.png</code> and "
+    w("<h2 id='files'>Files</h2><p>In the same folder: <code>summary.json</code> (every number "
+      "above), <code>trajectories/*.csv</code> (one per successful solution: e, t, V, γ, C_L, "
+      "co-states, altitude, Q̇, load factor, dynamic pressure), <code>figures/*.png</code> and "
       "<code>*.svg</code>.</p>")
     w("</body></html>")
-    return "\n".join(out)
+    return _sections("\n".join(out))
+
+
+def _sections(page: str) -> str:
+    """Wrap each part that starts at an ``<h2 id=...>`` in ``<section id=...>``."""
+    import re
+
+    parts = re.split(r"<h2 id='([^']+)'>", page)
+    out = [parts[0]]
+    for k in range(1, len(parts), 2):
+        sid, rest = parts[k], parts[k + 1]
+        tail = ""
+        if k + 2 >= len(parts):  # the last part ends with </body></html>
+            rest, tail = rest.rsplit("</body>", 1)
+            tail = "</body>" + tail
+        out.append(f"<section id='{sid}'><h2>{rest}</section>{tail}")
+    return "".join(out)
 
 
 def _figures(w, items) -> None:
@@ -541,8 +663,9 @@ def _case_html(w, i: int, c: Mapping[str, Any], figs) -> None:
             w(f"<div class='failbox'><b>{_esc(which)} method FAILED</b> ({_esc(s['method'])}): "
               f"{_esc(s['message'])}</div>")
     w("<table><tr><th>quantity</th><th>value</th><th>unit</th></tr>")
+    how = c[c["method"]]["method"] if c["method"] else ""
     w(f"<tr><td>method</td><td>{_esc(c['method'] or '—')}"
-      f"{' (' + _esc(c[c['method']]['method']) + ')' if c['method'] else ''}</td><td></td></tr>")
+      f"{' (' + _esc(how) + ')' if how and how != c['method'] else ''}</td><td></td></tr>")
     for k, u in NUMBER_FIELDS.items():
         v = c["numbers"][k]
         if v is None and k in ("qdot_max_w_cm2", "min_peak_qdot_w_cm2", "max_path_violation",
@@ -583,6 +706,7 @@ def write_study(
     vector_format: str | None = "svg",
     dpi: int = 110,
     on_figure: Callable[[int, int, str], None] | None = None,
+    renderer: FigureRenderer | None = None,
 ) -> StudyFiles:
     """Write the study's files into ``folder`` (created if needed).
 
@@ -595,7 +719,10 @@ def write_study(
     dpi : int
         PNG resolution.
     on_figure : callable, optional
-        ``on_figure(i, n, stem)`` before each figure is drawn (for a progress display).
+        ``on_figure(i, n, stem)`` before each figure is collected (for a progress display).
+    renderer : FigureRenderer, optional
+        The renderer that has been drawing the cases' figures while the study ran (its
+        ``vector_format`` and ``dpi`` apply); by default they are drawn here, in this process.
 
     Returns
     -------
@@ -604,6 +731,10 @@ def write_study(
     if vector_format not in ("svg", "pdf", None):
         raise ValueError(f"vector_format = {vector_format!r}: must be 'svg', 'pdf' or None")
     folder = Path(folder)
+    if renderer is None:
+        renderer = FigureRenderer(folder, vector_format=vector_format, dpi=dpi, workers=0)
+    elif renderer.folder.resolve() != (folder / "figures").resolve():
+        raise ValueError(f"renderer: draws into {renderer.folder}, not {folder / 'figures'}")
     figdir, csvdir = folder / "figures", folder / "trajectories"
     for d in (folder, figdir, csvdir):
         d.mkdir(parents=True, exist_ok=True)
@@ -629,11 +760,7 @@ def write_study(
     figures: list[Path] = []
     specs = figure_specs(result)
     by_name = {c["name"]: c for c in summary["cases"]}
-    for k, spec in enumerate(specs):
-        if on_figure is not None:
-            on_figure(k, len(specs), spec.stem)
-        fig = spec.draw()
-        png, paths = _save(fig, figdir, spec.stem, vector_format, dpi)
+    for spec, png, paths in renderer.collect(specs, on_figure):
         figures += paths
         images.setdefault(spec.section, []).append(
             (spec.stem, spec.caption, base64.b64encode(png).decode("ascii")))

@@ -1063,6 +1063,7 @@ def run_study(
     cases: Sequence[StudyCase],
     *,
     progress: Callable[[StudyProgress], None] | None = None,
+    on_case: Callable[[CaseResult], None] | None = None,
 ) -> StudyResult:
     """Solve every case (indirect, cross-checked by direct; see the module notes).
 
@@ -1073,6 +1074,9 @@ def run_study(
         cases before it.
     progress : callable, optional
         Called with a :class:`StudyProgress` at every stage of every case.
+    on_case : callable, optional
+        Called with each :class:`CaseResult` as soon as the case is done (e.g. to start drawing
+        its figures while the next case is solved).
 
     Returns
     -------
@@ -1098,6 +1102,8 @@ def run_study(
     runner = _Runner(cases, progress)
     for i, case in enumerate(cases):
         runner.results[case.name] = runner.run_case(i, case)
+        if on_case is not None:
+            on_case(runner.results[case.name])
     return StudyResult(
         cases=tuple(runner.results[n] for n in names),
         total_time_s=time.perf_counter() - runner.started,
