@@ -87,6 +87,7 @@ convex-hull idea of phase 1).
 from __future__ import annotations
 
 import argparse
+import bisect
 import dataclasses
 import math
 import time
@@ -834,24 +835,29 @@ class _DirectSolve:
     # -- NLP ---------------------------------------------------------------------------------
     def _transcription(self, mesh, form, q_ref=100.0, free=False, minmax=None,
                        soft_exit=False) -> _Transcription:
-        """The NLP on ``mesh``; ``free``: without the heating, load and dynamic-pressure limits
-        and with the cost (32) as the objective; ``minmax``: the min-max objective (default: the
-        run's)."""
-        limits = (_Limits(min_altitude=self.limits.min_altitude) if free else self.limits)
+        """The NLP on ``mesh``; ``free``: without the path limits (heating, load, dynamic
+        pressure, minimum altitude) and with the cost (32) as the objective; ``minmax``: the
+        min-max objective (default: the run's)."""
+        limits = _Limits() if free else self.limits
         mm = self.minmax if minmax is None else minmax
         return _Transcription(self.problem, mesh, self.o.degree, form, self.cl_bounds,
                               limits, mm and not free and not soft_exit,
                               self.o.altitude_window_km, q_ref, soft_exit)
 
     def _ipopt(self, mode: str) -> dict:
+        # bound_relax_factor: IPOPT relaxes bounds by 1e-8 (relative) by default, which lets the
+        # minimum altitude (a bound on V) be undercut by ~0.1 m
         o = {"print_level": 0, "sb": "yes", "tol": self.o.ipopt_tol, "max_iter": self.o.max_iter,
-             "acceptable_tol": 1e-7, "acceptable_iter": 10, "mu_strategy": "adaptive"}
+             "acceptable_tol": 1e-7, "acceptable_iter": 10, "mu_strategy": "adaptive",
+             "bound_relax_factor": 1e-10}
         if mode == "warm":
             o.update(mu_init=1e-4)
         elif mode == "continue":  # the same NLP with a changed parameter, from its solution
             o.update(mu_init=1e-6, warm_start_init_point="yes", warm_start_bound_push=1e-8,
                      warm_start_mult_bound_push=1e-8, warm_start_slack_bound_push=1e-8)
         elif mode == "start":
+            o.update(max_iter=min(500, self.o.max_iter))
+        elif mode == "limited":  # a feasible constrained start converges in < 200 iterations
             o.update(max_iter=min(500, self.o.max_iter))
         elif mode == "polish":
             o.update(mu_strategy="monotone", mu_init=1e-9, warm_start_init_point="yes",
@@ -891,8 +897,8 @@ class _DirectSolve:
     def _first(self, guess) -> _NLPResult:
         """Phase 1 on the initial mesh.
 
-        1. The problem without the heating, load and dynamic-pressure limits (and with J as the
-           objective), from the user's guess, else from generic guesses of three depths.
+        1. The problem without the path limits (and with J as the objective), from the user's
+           guess, else from a generic guess.
         2. With limits (or the min-max objective), the constrained NLP from that solution: from a
            generic guess IPOPT needs ~10x more iterations when the limits are imposed at once.
         3. If a heating-rate limit makes the NLP infeasible, the min-max problem (the lowest peak
@@ -900,9 +906,12 @@ class _DirectSolve:
            value in the message); above it, its solution is a feasible start for a second try.
         """
         o = self.o
+        warm = self._warm(guess)
+        if warm is not None:
+            return warm
         mesh = (clustered_mesh(o.mesh) if isinstance(o.mesh, (int, np.integer))
                 else np.asarray(o.mesh, dtype=float))
-        staged = self.minmax or any(v is not None for v in dataclasses.astuple(self.limits)[:3])
+        staged = self.minmax or any(v is not None for v in dataclasses.astuple(self.limits))
         starts = ([("user", guess)] if guess is not None else []) + [("generic", 30.0)]
         free = self._transcription(mesh, _HODOGRAPH, free=True)
         pre = None
@@ -921,17 +930,26 @@ class _DirectSolve:
                 break
             pre = pre or res
         if not pre.converged:
-            pre = self._reachability(mesh, free, pre)
+            pre = self._reachability(mesh, free, pre, limited=False)
         if not staged or not pre.converged:
             return pre
         res = self._constrained(mesh, pre, self.minmax)
+        if not res.converged and self.limits.qdot is None and not self.minmax:
+            reach = self._reachability(mesh, free, res, limited=True, start=pre)
+            if reach.forced_status == Status.INFEASIBLE or not reach.converged:
+                return reach
+            return self._constrained(mesh, reach, False)
         if res.converged or self.minmax or self.limits.qdot is None:
             return res
         peak = self._constrained(mesh, pre, True)
-        if peak.converged and self.o.refine:
-            peak, _, _ = self._refined(peak)
         if peak.converged:
             peak = self._lowest_peak(peak)
+        # the coarse lowest peak settles a limit well below it; near it, refine first
+        coarse = peak.arrays()[4] * peak.tr.q_ref if peak.converged else math.nan
+        if peak.converged and self.o.refine and not self.limits.qdot < 0.99 * coarse:
+            peak, _, _ = self._refined(peak)
+            if peak.converged:
+                peak = self._lowest_peak(peak)
         if not peak.converged:
             return res
         Vp, gp, Cp, _, _ = peak.arrays()
@@ -947,17 +965,49 @@ class _DirectSolve:
             return res
         return self._constrained(peak.tr.mesh, peak, False)
 
-    def _reachability(self, mesh, free: _Transcription, failed: _NLPResult) -> _NLPResult:
+    def _warm(self, guess) -> _NLPResult | None:
+        """A direct Solution of the same degree as the guess (re-planning, a changed limit): the
+        NLP on its final mesh from its solution and multiplier co-states, with a small barrier
+        parameter.  None if that does not converge (the cold path then runs)."""
+        if not (isinstance(guess, Solution) and guess.method == "direct"):
+            return None
+        info = guess.extra.get("mesh") or {}
+        if info.get("degree") != self.o.degree or "tau" not in info:
+            return None
+        mesh = np.asarray(info["tau"], dtype=float)
+        tr0 = self._transcription(mesh, _HODOGRAPH)
+        V, gamma, C_L, p = _guess_from(guess, self.problem, tr0.tau)
+        C_L = np.clip(C_L, *self.cl_bounds)
+        q_ref = 100.0
+        if self.minmax:
+            q_ref = max(float(np.max(tr0.model.path_quantities(tr0.e, V, gamma, C_L)
+                                     ["qdot_w_cm2"])), 1e-6)
+        tr = self._transcription(mesh, _HODOGRAPH, q_ref) if self.minmax else tr0
+        w0 = tr.pack(V, gamma, C_L[1:], s=1.0)
+        J_ref = (float(min(max(abs(guess.cost), 1e-6), 1e6)) if math.isfinite(guess.cost)
+                 else _reference_cost(tr, w0))
+        lam0 = tr.multipliers_from_costates(p, J_ref) if p is not None else None
+        res = self._solve(tr, w0, J_ref, "continue", lam_g0=lam0)
+        return res if res.converged else None
+
+    def _reachability(self, mesh, free: _Transcription, failed: _NLPResult, *, limited: bool,
+                      start: _NLPResult | None = None) -> _NLPResult:
         """The exit state nearest to the required one that an admissible pass can reach.
 
-        Solved when the NLP fails from the generic guesses: if the nearest exit state misses,
-        no pass exists (``Status.INFEASIBLE``, with the reachable state in the message);
-        otherwise that pass is a feasible start for the NLP.
+        Solved when an NLP fails: if the nearest exit state misses, no pass exists
+        (``Status.INFEASIBLE``, with the reachable state in the message); otherwise that pass is
+        a feasible start for the NLP.  ``limited``: with the path limits (else the C_L bounds
+        only); ``start``: a pass to start from (else the generic guess).
         """
-        reach = self._transcription(mesh, _HODOGRAPH, free=True, soft_exit=True)
-        V, gamma, C_L, _ = _generic_guess(self.problem, reach.tau, 30.0)
-        w0 = reach.pack(V, gamma, C_L[1:])
-        res = self._solve(reach, w0, 1.0, "cold")
+        reach = (self._transcription(mesh, _HODOGRAPH, soft_exit=True) if limited
+                 else self._transcription(mesh, _HODOGRAPH, free=True, soft_exit=True))
+        if start is not None:
+            V, gamma, C_L, _, _ = start.arrays()
+            w0 = reach.pack(V, gamma, C_L)
+        else:
+            V, gamma, C_L, _ = _generic_guess(self.problem, reach.tau, 30.0)
+            w0 = reach.pack(V, gamma, C_L[1:])
+        res = self._solve(reach, w0, 1.0, "limited")
         if not res.converged:
             return failed
         Vr, gr, Cr, _, _ = res.arrays()
@@ -974,10 +1024,19 @@ class _DirectSolve:
                 f"nearest pass is at altitude {h2:.4g} km (top {pr.atmosphere.top_altitude_km:g}"
                 f" km), {Vr[-1]:.6g} km/s, {gr[-1]:.4g} rad (reachability problem on "
                 f"{reach.N} intervals)")
+            if limited:
+                lim = self.limits
+                names = [f"{n} {v:g} {u}" for n, v, u in (
+                    ("heating rate <=", lim.qdot, "W/cm^2"), ("load factor <=", lim.load, "g"),
+                    ("dynamic pressure <=", lim.dynamic_pressure, "kPa"),
+                    ("altitude >=", lim.min_altitude, "km")) if v is not None]
+                res.infeasible_detail += "; with the path limits " + ", ".join(names)
             if any(self.trust):
                 res.infeasible_detail += (
                     f"; the problem has no C_L bounds and the direct method searched "
                     f"{self.cl_bounds[0]:g} <= C_L <= {self.cl_bounds[1]:g} (cl_trust)")
+            return res
+        if limited:
             return res
         w0 = free.pack(Vr, gr, Cr)
         J_ref = _reference_cost(free, w0)
@@ -993,7 +1052,7 @@ class _DirectSolve:
                 start.tr.e[1:], V[1:], gamma[1:], C_L)["qdot_w_cm2"])), 1e-6)
         tr = self._transcription(mesh, _HODOGRAPH, q_ref, minmax=minmax)
         w0 = tr.pack(V, gamma, C_L, s=1.0 if s is None else s)
-        return self._solve(tr, w0, _next_reference(start), "cold")
+        return self._solve(tr, w0, _next_reference(start), "limited")
 
     def _refined(self, prev: _NLPResult) -> tuple[_NLPResult, bool, str]:
         """Refine until J settles; returns (last result, converged mesh, note)."""
@@ -1006,14 +1065,18 @@ class _DirectSolve:
             dC = np.abs(np.diff(np.c_[_extrapolate_first(tr, C_L), C_L.reshape(tr.N, tr.d)],
                                 axis=1)).max(axis=1)
             flag_err = err > o.defect_tol
-            flag_du = (dC > o.control_change) | (_junctions(res) & (tr.h > _JUNCTION_LENGTH))
-            if not (flag_err.any() or flag_du.any()):
+            flag_du = dC > o.control_change
+            flag_junction = _junctions(res) & (tr.h > _JUNCTION_LENGTH)
+            if not (flag_err.any() or flag_du.any() or flag_junction.any()):
                 return res, True, "no interval to refine"
             pieces = np.ones(tr.N, dtype=int)
             ratio = np.where(flag_err, err / o.defect_tol, 1.0)
             pieces = np.where(flag_err, np.clip(np.ceil(ratio ** (1.0 / (tr.d + 1))), 2, 4),
                               pieces)
-            pieces = np.where(flag_du & (pieces < 2), 2, pieces).astype(int)
+            pieces = np.where(flag_du, np.maximum(pieces, 2), pieces)
+            # a corner: quarter the interval (down to _JUNCTION_LENGTH) in one pass
+            pieces = np.where(flag_junction, np.maximum(
+                pieces, np.clip(np.ceil(tr.h / _JUNCTION_LENGTH), 2, 4)), pieces).astype(int)
             if int(pieces.sum()) > o.max_intervals:
                 return res, False, f"mesh limit {o.max_intervals} intervals"
             mesh = _split(tr.mesh, pieces)
@@ -1220,18 +1283,31 @@ _ACTIVE_CL = 1e-3
 
 
 def _constraint_report(run: _DirectSolve, traj: dict, s_peak: float | None) -> list[dict]:
+    """``extra["constraints"]``: one row per imposed limit (and C_L bound), with the ``e`` ranges
+    (over the Radau points) where it is active.  ``max_value`` is the extreme of the limited
+    quantity on the side of the limit: the largest for an upper limit, the smallest for a lower
+    one (``sense`` says which)."""
     lim = run.problem.limits
     e = traj["e"]
     rows = []
 
-    def upper(name, limit, unit, values):
-        act = values >= limit * (1.0 - _ACTIVE)
-        act[0] = act[0] and False  # the entry state is given, not constrained
-        rows.append({"name": name, "limit": float(limit), "unit": unit,
-                     "active_e_ranges": _runs(act, e), "max_value": float(np.max(values))})
+    def row(name, limit, unit, values, sense, active, **more):
+        active = np.asarray(active, dtype=bool).copy()
+        active[0] = False  # the entry state is given, not constrained
+        # an arc that the limit joins tangentially shows single points with a larger barrier
+        # slack (one per interval): they do not split the arc
+        gap = ~active[1:-1] & active[:-2] & active[2:]
+        active[1:-1] |= gap
+        extreme = float(np.max(values) if sense == "upper" else np.min(values))
+        rows.append({"name": name, "limit": float(limit), "unit": unit, "sense": sense,
+                     "active_e_ranges": _runs(active, e), "max_value": extreme, **more})
+
+    def upper(name, limit, unit, values, **more):
+        row(name, limit, unit, values, "upper", values >= limit * (1.0 - _ACTIVE), **more)
 
     if s_peak is not None:
-        upper("qdot_max", s_peak, "W/cm^2", traj["qdot_w_cm2"])
+        upper("qdot_max", s_peak, "W/cm^2", traj["qdot_w_cm2"],
+              note="the lowest peak heating rate of any admissible pass (min-max)")
     elif lim.qdot_max_w_cm2 is not None:
         upper("qdot_max", lim.qdot_max_w_cm2, "W/cm^2", traj["qdot_w_cm2"])
     if lim.load_max_g is not None:
@@ -1241,20 +1317,16 @@ def _constraint_report(run: _DirectSolve, traj: dict, s_peak: float | None) -> l
               traj["dynamic_pressure_kpa"])
     if lim.min_altitude_km is not None:
         h = traj["altitude_km"]
-        act = h <= lim.min_altitude_km + _ACTIVE * max(abs(lim.min_altitude_km), 1.0)
-        rows.append({"name": "min_altitude", "limit": float(lim.min_altitude_km), "unit": "km",
-                     "active_e_ranges": _runs(act, e), "min_value": float(np.min(h)),
-                     "max_value": float(np.max(h))})
+        row("min_altitude", lim.min_altitude_km, "km", h, "lower",
+            h <= lim.min_altitude_km + _ACTIVE * max(abs(lim.min_altitude_km), 1.0))
     b = run.problem.cl_bounds
-    C = traj["C_L"][1:]
-    ec = e[1:]
     if b is not None:
-        for name, bound, side in (("C_L_min", b[0], -1.0), ("C_L_max", b[1], 1.0)):
+        C = traj["C_L"]
+        for name, bound, sense in (("C_L_min", b[0], "lower"), ("C_L_max", b[1], "upper")):
             if math.isfinite(bound):
-                act = side * (C - bound) >= -_ACTIVE_CL * max(1.0, abs(bound))
-                rows.append({"name": name, "limit": float(bound), "unit": "",
-                             "active_e_ranges": _runs(act, ec),
-                             "max_value": float(np.max(C) if side > 0 else np.min(C))})
+                side = 1.0 if sense == "upper" else -1.0
+                row(name, bound, "", C, sense,
+                    side * (C - bound) >= -_ACTIVE_CL * max(1.0, abs(bound)))
     return rows
 
 
@@ -1288,19 +1360,40 @@ class CollocationSchedule:
 
     def __init__(self, x_mesh, values, degree: int, bounds=None) -> None:
         self.x = np.asarray(x_mesh, dtype=float)
-        self.values = np.asarray(values, dtype=float).reshape(self.x.size - 1, int(degree))
-        self.rad = _Radau(int(degree))
+        d = int(degree)
+        self.values = np.asarray(values, dtype=float).reshape(self.x.size - 1, d)
+        rad = _Radau(d)
+        # monomial coefficients (highest power first) of each interval's polynomial in s
+        basis = np.array([np.pad(p, (d - p.size, 0)) for p in rad._ctrl_polys])  # (d, d)
+        self.coeffs = self.values @ basis
+        self._x_list = self.x.tolist()
+        self._c_list = self.coeffs.tolist()
         self.bounds = bounds
 
+    def _scalar(self, x: float) -> float:
+        xs = self._x_list
+        x = min(max(x, xs[0]), xs[-1])
+        k = min(max(bisect.bisect_right(xs, x) - 1, 0), len(xs) - 2)
+        s = (x - xs[k]) / (xs[k + 1] - xs[k])
+        c = 0.0
+        for a in self._c_list[k]:
+            c = c * s + a
+        if self.bounds is not None:
+            c = min(max(c, self.bounds[0]), self.bounds[1])
+        return c
+
     def __call__(self, x):
+        if np.ndim(x) == 0:
+            return self._scalar(float(x))
         xa = np.clip(np.asarray(x, dtype=float), self.x[0], self.x[-1])
         k = np.clip(np.searchsorted(self.x, xa, side="right") - 1, 0, self.x.size - 2)
         s = (xa - self.x[k]) / (self.x[k + 1] - self.x[k])
-        basis = self.rad.control_basis(np.atleast_1d(s))
-        c = np.einsum("nj,nj->n", basis, np.atleast_2d(self.values[k]))
+        c = np.zeros_like(s)
+        for j in range(self.coeffs.shape[1]):
+            c = c * s + self.coeffs[k, j]
         if self.bounds is not None:
             c = np.clip(c, *self.bounds)
-        return c.reshape(np.shape(x)) if np.ndim(x) else float(c[0])
+        return c
 
 
 def verify_schedule(problem, sched, flight_time_s: float,

@@ -3,10 +3,11 @@
 The same optimal pass, posed in time as the report first poses it (section 3): states ``(r, V,
 gamma)`` with the planar equations (7)-(9) of :func:`~aeroassist.dynamics.time_domain.
 planar_rates`, free final time ``T``, the cost (30) ``J = int_0^T (c1 Qdot^2 + c2 D/m) dt``, entry
-and exit at the top of the atmosphere.  Nothing of the energy-domain reduction (the chord rule,
+and exit at the top of the atmosphere.  Nothing of the energy-domain reduction (the chain rule,
 the elimination of r by (19), the rates (20)-(21)) enters: if both transcriptions give the same J,
-the reduction is right.  The running cost is the energy model's running cost times ``de/dt`` (the
-model's single definition of (30), divided there by ``de/dt`` to give (32)).
+the reduction is right.  The running cost is the energy model's running cost times ``de/dt``
+(the model's single definition of (30), divided there by ``de/dt`` to give (32)), with ``e`` from
+``r, V`` by (16)-(18).
 
 The transcription is the Radau collocation of :mod:`.direct` on ``tau = t/T``, with ``T`` a
 decision variable.  Its controls are handled the same way: as C_L enters (7)-(9) and (30) only
@@ -30,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from ..dynamics.energy_domain import energy_model
-from ..dynamics.time_domain import aerodynamics, planar_rates, simulate
+from ..dynamics.time_domain import planar_rates, simulate
 from .direct import (
     _ACTIVE_CL,
     _IPOPT_STATUS,
@@ -163,8 +164,7 @@ class _TimeNLP:
         rates = ca.vertcat(*planar_rates(problem, r, V, g, C))
         pth = em.path(e_of, ca.vertcat(V, g), C)
         cost = em.L(e_of, ca.vertcat(V, g), C) / pth[4]  # (32) x de/dt = (30)
-        base = ca.Function("base", [r, V, g, C], [rates, cost, aerodynamics(problem, r, V, C)
-                                                    ["qdot"]])
+        base = ca.Function("base", [r, V, g, C], [rates, cost])
         x, u = ca.SX.sym("x", 3), ca.SX.sym("u", self.nu)
         if form == _HODOGRAPH:
             # f = f0 + f1 C_D + f2 C_L, derived from three evaluations (exact for this model)
@@ -180,6 +180,14 @@ class _TimeNLP:
         else:
             frates, fcost = base(x[0], x[1], x[2], u[0])[:2]
         self.fun = ca.Function("form", [x, u], [frates, fcost])
+        if form == _HODOGRAPH:  # the split must reproduce the model on the polar
+            x0 = [r_top - 20.0, 0.9 * problem.entry.speed_km_s, 0.01]
+            for c in (-2.3, 0.4, 3.1):
+                ref = np.r_[np.asarray(base(*x0, c)[0]).ravel(), float(base(*x0, c)[1])]
+                out = self.fun(x0, [c, C_D0 + K * c * c])
+                got = np.r_[np.asarray(out[0]).ravel(), float(out[1])]
+                if not np.allclose(got, ref, rtol=1e-9, atol=1e-14):
+                    raise NotImplementedError("the planar model is not affine in (C_L, C_D)")
 
         nzx, nzu = 3 * (d + 1), self.nu * d
         nz = nzx + nzu + 1
@@ -230,10 +238,10 @@ class _TimeNLP:
         self.lbg = np.r_[np.tile(lbc, N), x1, x2]
         self.ubg = np.r_[np.tile(ubc, N), x1, x2]
         self.ng = self.lbg.size
-        rE, top = problem.earth.radius_km, problem.atmosphere.top_altitude_km
+        # the altitude window of the energy-domain NLP: 20 km .. top + 40 km
+        rE = problem.earth.radius_km
         lbX = np.array([(rE + 20.0 - r_top) / 10.0, 0.05 / self.xs[1], -1.2 / gref])
         ubX = np.array([40.0 / 10.0, 2.0, 1.2 / gref])
-        del top
         if form == _HODOGRAPH:
             cdmax = C_D0 + K * max(cl_bounds[0] ** 2, cl_bounds[1] ** 2)
             lbU, ubU = np.tile([cl_bounds[0], C_D0], M), np.tile([cl_bounds[1], cdmax], M)
