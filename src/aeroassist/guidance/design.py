@@ -1,0 +1,260 @@
+"""The guidance's offline product: the nominal optimal pass and the stored-trajectory table.
+
+:func:`design` solves the problem's optimal pass (the report's unbounded case by default) with the
+package's indirect solver, and, for the stored-trajectory law, the optimal passes at a set of
+density biases (the report's "trajectories computed off-line and stored", §3), each warm-started
+from its neighbour and verified in the time domain like every Solution.  The result,
+:class:`GuidanceDesign`, holds only arrays, so it pickles small and ships to Monte Carlo workers;
+it is cached on disk (:data:`~aeroassist.solvers.fast.CACHE_DIR`) under a key made of the
+problem, the table's definition and the package's source, so a second run -- or a worker, or a
+resumed run -- loads it instead of solving again.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import hashlib
+import io
+import math
+import os
+import pickle
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..models.atmosphere import PerturbedAtmosphere
+from ..orbits import exit_delta_v2, final_orbit_altitude
+from ..solvers import solve
+from ..solvers.fast import CACHE_DIR
+
+#: Density biases of the default stored table (the dispersion parameter of the table).
+DEFAULT_TABLE_BIASES = (0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3)
+#: Energies per stored trajectory (uniform in the nominal pass's time).
+DEFAULT_TABLE_POINTS = 401
+
+_SOURCE_PACKAGES = ("solvers", "ocp", "dynamics", "models")
+
+
+@dataclass(frozen=True)
+class StoredTable:
+    """Optimal C_L(e) at a set of density biases, on one energy grid.
+
+    ``biases`` (m,), ``e`` (n,) increasing from e1 to e2, ``C_L`` (m, n) -- row j is the
+    optimal pass of the problem with the density multiplied by ``biases[j]``, flown from the
+    nominal entry state.  ``peak_qdot_w_cm2`` (m,) and ``cost`` (m,) are those
+    passes' figures.
+    """
+
+    biases: np.ndarray
+    e: np.ndarray
+    C_L: np.ndarray
+    peak_qdot_w_cm2: np.ndarray
+    cost: np.ndarray
+
+    @property
+    def storage_bytes(self) -> int:
+        """On-board storage as 8-byte floats: the C_L values, the shared energy grid and the
+        bias values."""
+        return 8 * (self.C_L.size + self.e.size + self.biases.size)
+
+    def weights(self, bias: float) -> tuple[int, float]:
+        """Row j and weight w of ``bias``: the value is ``(1 - w) row_j + w row_j+1``, linear in
+        log(bias); outside the table the end row (clamped)."""
+        lb = np.log(self.biases)
+        x = float(np.clip(math.log(bias), lb[0], lb[-1]))
+        j = int(np.clip(np.searchsorted(lb, x, side="right") - 1, 0, lb.size - 2))
+        return j, (x - lb[j]) / (lb[j + 1] - lb[j])
+
+
+@dataclass(frozen=True)
+class GuidanceDesign:
+    """The nominal optimal pass as arrays, its figures, and (optionally) the stored table.
+
+    ``e, t, V, gamma, p_V, p_gamma, C_L`` (n,) sample the nominal Solution (strictly increasing
+    e); ``summary`` holds its scalar figures; ``fingerprint`` identifies the design (cache key).
+    """
+
+    problem: object
+    e: np.ndarray
+    t: np.ndarray
+    V: np.ndarray
+    gamma: np.ndarray
+    p_V: np.ndarray
+    p_gamma: np.ndarray
+    C_L: np.ndarray
+    summary: dict
+    fingerprint: str
+    table: StoredTable | None = None
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def Z(self) -> np.ndarray:
+        """(V, gamma, p_V, p_gamma) (4, n)."""
+        return np.vstack([self.V, self.gamma, self.p_V, self.p_gamma])
+
+    @property
+    def exit_state(self) -> tuple[float, float]:
+        return float(self.V[-1]), float(self.gamma[-1])
+
+    @property
+    def delta_v2_km_s(self) -> float:
+        return float(self.summary["delta_v2_km_s"])
+
+
+def _source_hash() -> str:
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256(__version__.encode())
+    for pkg in _SOURCE_PACKAGES:
+        for path in sorted((root / pkg).glob("*.py")):
+            if path.name == "fast.py":  # the re-planner: not used by the design
+                continue
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+    for name in ("problem.py", "orbits.py", "guidance/design.py"):
+        h.update((root / name).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def problem_fingerprint(problem) -> str:
+    """A stable hash of a problem (its pickle; the repr when it does not pickle)."""
+    try:
+        data = pickle.dumps(problem, protocol=4)
+    except (pickle.PicklingError, TypeError, AttributeError):
+        data = repr(problem).encode()
+    return hashlib.sha256(data).hexdigest()[:16]
+
+
+def _unique(e, *arrays):
+    keep = np.concatenate([[True], np.diff(e) > 0])
+    return (np.asarray(e)[keep], *(np.asarray(a)[keep] for a in arrays))
+
+
+def _from_solution(sol, problem, fingerprint, table=None) -> GuidanceDesign:
+    tr = sol.trajectory
+    e, t, V, g, pV, pg, cl = _unique(tr["e"], tr["t"], tr["V"], tr["gamma"], tr["p_V"],
+                                     tr["p_gamma"], tr["C_L"])
+    s = sol.summary()
+    summary = {k: s[k] for k in ("cost", "flight_time_s", "min_altitude_km", "peak_qdot_w_cm2",
+                                 "peak_load_g", "exit_V", "exit_gamma", "delta_v2_km_s",
+                                 "C_L_min", "C_L_max")}
+    summary["final_altitude_km"] = final_orbit_altitude(problem, s["exit_V"], s["exit_gamma"])
+    summary["target_delta_v2_km_s"] = exit_delta_v2(problem)
+    return GuidanceDesign(problem, e, t, V, g, pV, pg, cl, summary, fingerprint, table,
+                          {"method": sol.method, "solve_time_s": sol.solve_time_s})
+
+
+def _table(problem, nominal, biases, points) -> StoredTable:
+    tr = nominal.trajectory
+    e_n, t_n = _unique(tr["e"], tr["t"])
+    grid = np.interp(np.linspace(t_n[0], t_n[-1], points), t_n, e_n)
+    grid[0], grid[-1] = problem.e1, problem.e2
+    biases = np.asarray(sorted(biases), float)
+    rows, peaks, costs = [None] * biases.size, np.empty(biases.size), np.empty(biases.size)
+    j0 = int(np.argmin(np.abs(np.log(biases))))
+    order = list(range(j0, biases.size)) + list(range(j0 - 1, -1, -1))
+    solved = {}
+    for j in order:
+        k = float(biases[j])
+        if abs(k - 1.0) < 1e-12:
+            sol = nominal
+        else:
+            q = problem.replace(atmosphere=PerturbedAtmosphere(problem.atmosphere,
+                                                               density_bias=k))
+            nb = j - 1 if j > j0 else j + 1
+            sol = solve(q, guess=solved.get(nb, nominal))  # raises if it does not converge
+        solved[j] = sol
+        sched = sol.control_schedule()
+        rows[j] = np.array([float(sched(x)) for x in grid])
+        s = sol.summary()
+        peaks[j], costs[j] = s["peak_qdot_w_cm2"], s["cost"]
+    return StoredTable(biases, grid, np.vstack(rows), peaks, costs)
+
+
+@contextlib.contextmanager
+def _quiet_c_stdout():
+    """Discard what C libraries print on the process's stdout meanwhile (CasADi dumps the
+    inputs of a failed trial integration inside the solvers' searches), flushing the C stdio
+    buffer before the descriptor is restored -- else the dump appears later, e.g. inside a
+    JSON document on stdout."""
+    try:
+        fd = sys.__stdout__.fileno()
+    except (AttributeError, ValueError, OSError):
+        yield
+        return
+    libc = ctypes.CDLL(None)
+    sys.__stdout__.flush()
+    libc.fflush(None)
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), fd)
+            try:
+                yield
+            finally:
+                libc.fflush(None)
+                os.dup2(saved, fd)
+    finally:
+        os.close(saved)
+
+
+def design(problem, *, table_biases=None, table_points: int = DEFAULT_TABLE_POINTS,
+           cache: bool = True) -> GuidanceDesign:
+    """Solve the nominal optimal pass (and the stored table when ``table_biases`` is given).
+
+    Parameters
+    ----------
+    problem : TransferProblem
+        The design problem (e.g. ``TransferProblem.report_case(1.0)``, unbounded C_L).
+    table_biases : sequence of float, optional
+        Density biases of the stored trajectories (must include 1, the nominal); None: no table.
+    table_points : int
+        Energies per stored trajectory.
+    cache : bool
+        Load from / save to the disk cache.
+
+    Returns
+    -------
+    GuidanceDesign
+
+    Raises
+    ------
+    SolveError
+        If the nominal pass or a stored trajectory does not converge.
+    """
+    if table_biases is not None:
+        tb = tuple(float(b) for b in table_biases)
+        if len(tb) < 2 or any(not b > 0 for b in tb) or min(abs(b - 1.0) for b in tb) > 1e-12:
+            raise ValueError(f"table_biases = {table_biases!r}: need >= 2 positive biases "
+                             f"including 1")
+        if int(table_points) != table_points or table_points < 8:
+            raise ValueError(f"table_points = {table_points!r}: must be an integer >= 8")
+    else:
+        tb = None
+    key = hashlib.sha256(
+        f"{problem_fingerprint(problem)}|{tb}|{table_points}|{_source_hash()}".encode()
+    ).hexdigest()[:20]
+    path = CACHE_DIR / f"design_{key}.pkl"
+    if cache and path.exists():
+        try:
+            with path.open("rb") as fh:
+                d = pickle.load(fh)
+            if isinstance(d, GuidanceDesign) and d.fingerprint == key:
+                return d
+        except (OSError, pickle.UnpicklingError, EOFError, AttributeError):
+            pass
+    with _quiet_c_stdout():
+        nominal = solve(problem)
+        table = None if tb is None else _table(problem, nominal, tb, int(table_points))
+    d = _from_solution(nominal, problem, key, table)
+    if cache:
+        CACHE_DIR.mkdir(parents=True, exist_ok=True)
+        buf = io.BytesIO()
+        pickle.dump(d, buf, protocol=4)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_bytes(buf.getvalue())
+        tmp.replace(path)
+    return d

@@ -1,0 +1,387 @@
+"""The truth simulation: a guided pass through an atmosphere that is not the forecast.
+
+The vehicle flies the time-domain equations -- the planar (7)-(9) or the full (1)-(6) over the
+rotating Earth, from :func:`~aeroassist.dynamics.time_domain.time_functions` of the *true*
+problem (:func:`~aeroassist.guidance.dispersions.truth_problem`: perturbed atmosphere and drag
+polar, true entry state) -- with the C_L its guidance commands.  The guidance sees only what a
+vehicle measures: its navigated state (perfect navigation: the true r, V, gamma) and its drag
+acceleration D/m, sampled at every integrator step (at least once a second).
+
+The pass is integrated (DOP853) in segments between guidance updates; it ends when the vehicle
+leaves the atmosphere (the top radius, climbing), falls below ``floor_altitude_km`` (an
+"impact": below it the vehicle is lost -- the open loop at +15 % density crosses 60 km at
+3.6 km/s, -47 deg and 79 g), or at ``t_max_s``.  An exit faster than the target speed by more
+than ``skip_margin_km_s`` is a skip-out (its apogee is hundreds of km above the target orbit).
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import time
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..dynamics.time_domain import aerodynamics, full_rates, planar_rates
+from ..models.atmosphere import PerturbedAtmosphere
+from ..models.vehicle import Vehicle
+from ..orbits import apoapsis_radius, circularization_impulse
+from ..solvers.fast import VMFunction, compile_functions
+from .design import GuidanceDesign
+from .dispersions import NOMINAL, Dispersion, truth_problem
+from .laws import UpdateRecord, context
+
+#: Outcomes of a pass ("diverged": the truth integration failed -- the commanded C_L made the
+#: equations too stiff to integrate; counted apart, never silently).
+OUTCOMES = ("exit", "skip", "impact", "timeout", "diverged")
+
+
+@dataclass(frozen=True, slots=True)
+class TruthSettings:
+    """Settings of the truth simulation.
+
+    Parameters
+    ----------
+    model : {"planar", "full"}
+        Equations (7)-(9), or (1)-(6) over the rotating Earth from zero latitude, longitude and
+        heading (bank angle 0).
+    floor_altitude_km : float
+        Below this altitude the pass is an impact, km.
+    skip_margin_km_s : float
+        An exit faster than the target exit speed by more than this is a skip-out, km/s.
+    t_max_s : float
+        Time limit, s.
+    rtol, atol, max_step_s : float
+        Integrator settings (the measurement rate is at least 1/max_step_s).
+    trajectory_step_s : float
+        Spacing of the samples kept for plots, s.
+    """
+
+    model: str = "planar"
+    floor_altitude_km: float = 50.0
+    skip_margin_km_s: float = 0.1
+    t_max_s: float = 2000.0
+    rtol: float = 1e-10
+    atol: float = 1e-10
+    max_step_s: float = 1.0
+    trajectory_step_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.model not in ("planar", "full"):
+            raise ValueError(f"model = {self.model!r}: must be 'planar' or 'full'")
+        if not self.t_max_s > 0 or not self.max_step_s > 0 or not self.trajectory_step_s > 0:
+            raise ValueError("t_max_s, max_step_s and trajectory_step_s must be > 0")
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    """One guided pass.
+
+    ``outcome`` is one of :data:`OUTCOMES`.  Exit figures (NaN unless the vehicle left the
+    atmosphere): ``exit_V_error`` (km/s) and ``exit_gamma_error`` (rad) against the target exit
+    state, ``apogee_altitude_km`` of the exit orbit and ``delta_v2_km_s`` to circularise there
+    (``delta_v2_error_km_s`` against the nominal pass's).  ``peak_qdot_w_cm2``, ``peak_load_g``
+    and ``min_altitude_km`` are over the whole pass.  ``updates`` are the guidance's records;
+    ``trajectory`` holds ``t, altitude_km, V, gamma, C_L`` sampled every
+    ``trajectory_step_s``.  ``wall_time_s`` is the wall-clock time of the flight.
+    """
+
+    law: str
+    dispersion: Dispersion
+    outcome: str
+    flight_time_s: float
+    exit_altitude_km: float
+    exit_V_km_s: float
+    exit_gamma_rad: float
+    exit_V_error: float
+    exit_gamma_error: float
+    apogee_altitude_km: float
+    delta_v2_km_s: float
+    delta_v2_error_km_s: float
+    peak_qdot_w_cm2: float
+    peak_load_g: float
+    min_altitude_km: float
+    max_abs_C_L: float
+    updates: list[UpdateRecord] = field(default_factory=list)
+    trajectory: dict = field(default_factory=dict)
+    wall_time_s: float = 0.0
+
+    @property
+    def update_count(self) -> int:
+        return len(self.updates)
+
+    @property
+    def failed_updates(self) -> int:
+        return sum(1 for u in self.updates if not u.converged)
+
+    def summary(self) -> dict:
+        """The scalar figures (JSON-ready; NaN stays NaN)."""
+        it = [u.nit for u in self.updates]
+        times = [u.time_s for u in self.updates]
+        return {
+            "law": self.law,
+            "outcome": self.outcome,
+            "flight_time_s": self.flight_time_s,
+            "exit_altitude_km": self.exit_altitude_km,
+            "exit_V_km_s": self.exit_V_km_s,
+            "exit_gamma_rad": self.exit_gamma_rad,
+            "exit_V_error": self.exit_V_error,
+            "exit_gamma_error": self.exit_gamma_error,
+            "apogee_altitude_km": self.apogee_altitude_km,
+            "delta_v2_km_s": self.delta_v2_km_s,
+            "delta_v2_error_km_s": self.delta_v2_error_km_s,
+            "peak_qdot_w_cm2": self.peak_qdot_w_cm2,
+            "peak_load_g": self.peak_load_g,
+            "min_altitude_km": self.min_altitude_km,
+            "max_abs_C_L": self.max_abs_C_L,
+            "updates": len(self.updates),
+            "failed_updates": self.failed_updates,
+            "median_update_iterations": float(np.median(it)) if it else math.nan,
+            "median_update_time_s": float(np.median(times)) if times else math.nan,
+            "wall_time_s": self.wall_time_s,
+        }
+
+
+class _ParametricPerturbation:
+    """Duck-types :class:`PerturbedAtmosphere` so that its ``density_expr`` -- the one
+    definition -- is built with the dispersion as CasADi symbols (bias, scale-height error,
+    reference altitude and the profile's modes), so the truth's equations are compiled once and
+    every flight only sets their parameters."""
+
+    density_expr = PerturbedAtmosphere.density_expr
+    profile_expr = PerturbedAtmosphere.profile_expr
+
+    def __init__(self, base, bias, scale_height_error, reference_altitude_km, modes) -> None:
+        self.base = base
+        self.density_bias = bias
+        self.scale_height_error = scale_height_error
+        self.reference_altitude_km = reference_altitude_km
+        self._modes = modes
+        self.top_altitude_km = base.top_altitude_km
+
+
+class _ParametricVehicle:
+    """Duck-types :class:`Vehicle` with symbolic C_D0 and K (its ``drag_coefficient``, eq. 11)."""
+
+    drag_coefficient = Vehicle.drag_coefficient
+
+    def __init__(self, C_D0, K, S_bar_km2_kg) -> None:
+        self.C_D0, self.K, self.S_bar_km2_kg = C_D0, K, S_bar_km2_kg
+
+
+class TruthEquations:
+    """The time-domain equations of a dispersed problem, compiled once per (problem, modes).
+
+    ``planar_rates``, ``full_rates`` and ``aerodynamics`` of :mod:`~aeroassist.dynamics` are
+    evaluated on a stand-in problem whose atmosphere and drag polar take the dispersion as
+    run-time parameters ``p = (bias, scale-height error, reference altitude, C_D0, K, then
+    (amplitude, wavelength, phase) of each profile mode)``; :meth:`parameters` reads them from
+    the true problem.  The right-hand sides are compiled C (CasADi's own calls cost ~60 us each,
+    most of a flight); without a compiler they run in CasADi's virtual machine.
+    """
+
+    def __init__(self, problem, n_modes: int) -> None:
+        self.n_modes = int(n_modes)
+        p = ca.SX.sym("p", 5 + 3 * self.n_modes)
+        modes = tuple((p[5 + 3 * j], p[6 + 3 * j], p[7 + 3 * j]) for j in range(self.n_modes))
+        atm = _ParametricPerturbation(problem.atmosphere, p[0], p[1], p[2], modes)
+        veh = _ParametricVehicle(p[3], p[4], problem.vehicle.S_bar_km2_kg)
+        stand_in = SimpleNamespace(earth=problem.earth, atmosphere=atm, vehicle=veh,
+                                   heating=problem.heating)
+        r, V, g, C_L = (ca.SX.sym(n) for n in ("r", "V", "gamma", "C_L"))
+        x6 = ca.SX.sym("x", 6)
+        planar = ca.Function("truth_planar", [ca.vertcat(r, V, g), C_L, p],
+                             [ca.vertcat(*planar_rates(stand_in, r, V, g, C_L))])
+        full = ca.Function("truth_full", [x6, C_L, p],
+                           [ca.vertcat(*full_rates(stand_in, x6, C_L, 0.0))])
+        a = aerodynamics(stand_in, r, V, C_L)
+        self.path = ca.Function("truth_path", [r, V, C_L, p],
+                                [a["altitude"], a["qdot"], a["load_g"], a["D_m"]])
+        try:
+            self.planar, self.full = compile_functions((planar, full), "truth")
+            self.backend = "compiled C"
+        except (OSError, RuntimeError, AttributeError, subprocess.CalledProcessError):
+            self.planar, self.full = VMFunction(planar), VMFunction(full)
+            self.backend = "virtual machine"
+
+    def parameters(self, truth) -> np.ndarray:
+        """``p`` of a true problem (its atmosphere a :class:`PerturbedAtmosphere` of the design
+        problem's, or that atmosphere itself)."""
+        atm = truth.atmosphere
+        p = np.zeros(5 + 3 * self.n_modes)
+        p[5 + 1::3] = 1.0  # wavelengths of absent modes: any non-zero value
+        if isinstance(atm, PerturbedAtmosphere):
+            p[0], p[1], p[2] = atm.density_bias, atm.scale_height_error, atm.reference_altitude_km
+            modes = atm._modes  # the drawn (amplitude, wavelength, phase) of the profile
+            if len(modes) > self.n_modes:
+                raise ValueError(f"{len(modes)} profile modes: the equations have "
+                                 f"{self.n_modes}")
+            for j, m in enumerate(modes):
+                p[5 + 3 * j: 8 + 3 * j] = m
+        else:
+            p[0], p[2] = 1.0, 100.0
+        p[3], p[4] = truth.vehicle.C_D0, truth.vehicle.K
+        return p
+
+
+_EQUATIONS: dict = {}
+
+
+def truth_equations(problem, n_modes: int = 8) -> TruthEquations:
+    """The cached :class:`TruthEquations` of ``problem`` in this process."""
+    key = (problem, int(n_modes))
+    eq = _EQUATIONS.get(key)
+    if eq is None:
+        eq = _EQUATIONS[key] = TruthEquations(problem, n_modes)
+    return eq
+
+
+class _Rhs:
+    """``f(t, x)`` of one flight for solve_ivp: the compiled right-hand side on fixed buffers."""
+
+    def __init__(self, fn, n: int, p: np.ndarray, control) -> None:
+        self.x = np.zeros(n, order="F")
+        self.u = np.zeros(1, order="F")
+        self.p = np.asfortranarray(p, dtype=float)
+        self.out = np.zeros(n, order="F")
+        self.control = control
+        self.full = n == 6
+        if isinstance(fn, VMFunction):
+            self._eval = None
+            self._fn = fn
+        else:
+            self._eval = fn.bound([self.x, self.u, self.p], [self.out])
+
+    def __call__(self, t, x):
+        u = self.control(t, x[2:5] if self.full else x)
+        if self._eval is None:
+            return np.asarray(self._fn(x, u, self.p)[0]).ravel()
+        self.x[:] = x
+        self.u[0] = u
+        self._eval()
+        return self.out.copy()
+
+
+def fly(design: GuidanceDesign, law, dispersion: Dispersion = NOMINAL, *,
+        settings: TruthSettings | None = None) -> FlightResult:
+    """Fly one pass of ``design.problem`` with ``law`` through the ``dispersion``.
+
+    Parameters
+    ----------
+    design : GuidanceDesign
+        The nominal pass (and table) the guidance was designed with (:func:`design`).
+    law : OpenLoop, StoredTrajectories or ClosedLoop
+    dispersion : Dispersion
+        The truth's departures from the design problem (default: none).
+    settings : TruthSettings, optional
+        Default :class:`TruthSettings()`.
+
+    Returns
+    -------
+    FlightResult
+    """
+    started = time.perf_counter()
+    settings = TruthSettings() if settings is None else settings
+    problem = design.problem
+    truth = truth_problem(problem, dispersion)
+    eqs = truth_equations(problem)
+    p_truth = eqs.parameters(truth)
+    guide = law.guide(context(design, law))
+    mu, rE = problem.earth.mu_km3_s2, problem.earth.radius_km
+    r_top = problem.top_radius_km
+    planar = settings.model == "planar"
+    if planar:
+        x = np.array([r_top, truth.entry.speed_km_s, truth.entry.gamma_rad])
+        iv = (0, 1, 2)
+        rhs = _Rhs(eqs.planar, 3, p_truth, guide.control)
+    else:
+        x = np.array([0.0, 0.0, r_top, truth.entry.speed_km_s, truth.entry.gamma_rad, 0.0])
+        iv = (2, 3, 4)
+        rhs = _Rhs(eqs.full, 6, p_truth, guide.control)
+
+    def ev_exit(t, xx):
+        return xx[iv[0]] - r_top
+
+    ev_exit.terminal, ev_exit.direction = True, 1.0
+    r_floor = rE + settings.floor_altitude_km
+
+    def ev_floor(t, xx):
+        return xx[iv[0]] - r_floor
+
+    ev_floor.terminal, ev_floor.direction = True, -1.0
+
+    t = 0.0
+    guide.start(t, *x[list(iv)])
+    dt_update = guide.update_interval_s
+    x_nav = x[list(iv)]
+    T, X, CL = [np.array([0.0])], [x_nav[:, None]], [np.array([guide.control(0.0, x_nav)])]
+    outcome = "timeout"
+    while t < settings.t_max_s:
+        t_end = settings.t_max_s if dt_update is None else min(t + dt_update, settings.t_max_s)
+        sol = solve_ivp(rhs, (t, t_end), x, method="DOP853", rtol=settings.rtol,
+                        atol=settings.atol, max_step=settings.max_step_s,
+                        events=(ev_exit, ev_floor))
+        ts, ys = sol.t[1:], sol.y[:, 1:]
+        nav = ys[list(iv)]
+        cl = np.array([guide.control(ti, nav[:, j]) for j, ti in enumerate(ts)])
+        T.append(ts)
+        X.append(nav)
+        CL.append(cl)
+        if ts.size:
+            drag = np.asarray(eqs.path(nav[0][None, :], nav[1][None, :], cl[None, :],
+                                       p_truth)[3]).ravel()
+            guide.measure(ts, nav[0], nav[1], cl, drag)
+        x = sol.y[:, -1]
+        t = float(sol.t[-1])
+        if sol.status < 0:
+            outcome = "diverged"
+            break
+        if sol.status == 1:
+            outcome = "exit" if sol.t_events[0].size else "impact"
+            break
+        if dt_update is not None and t < settings.t_max_s:
+            guide.update(t, *x[list(iv)])
+    t_all = np.concatenate(T)
+    nav = np.hstack(X)
+    cl = np.concatenate(CL)
+    h, qdot, load, _ = (np.asarray(v).ravel() for v in
+                        eqs.path(nav[0][None, :], nav[1][None, :], cl[None, :], p_truth))
+    r, V, g = (float(v) for v in nav[:, -1])
+    nan = math.nan
+    apogee = dv2 = dv2_err = dV = dg = nan
+    if outcome == "exit":
+        dV = V - problem.exit.speed_km_s
+        dg = g - problem.exit.gamma_rad
+        if 0.5 * V * V - mu / r < 0.0:
+            apogee = apoapsis_radius(mu, r, V, g) - rE
+            dv2 = circularization_impulse(mu, r, V, g)
+            dv2_err = dv2 - design.delta_v2_km_s
+        if not math.isfinite(apogee) or dV > settings.skip_margin_km_s:
+            outcome = "skip"
+    keep = _thin(t_all, settings.trajectory_step_s)
+    traj = {"t": t_all[keep], "altitude_km": h[keep], "V": nav[1][keep], "gamma": nav[2][keep],
+            "C_L": cl[keep]}
+    return FlightResult(
+        law=law.name, dispersion=dispersion, outcome=outcome, flight_time_s=t,
+        exit_altitude_km=float(h[-1]), exit_V_km_s=V, exit_gamma_rad=g,
+        exit_V_error=dV, exit_gamma_error=dg, apogee_altitude_km=apogee, delta_v2_km_s=dv2,
+        delta_v2_error_km_s=dv2_err, peak_qdot_w_cm2=float(np.max(qdot)),
+        peak_load_g=float(np.max(load)), min_altitude_km=float(np.min(h)),
+        max_abs_C_L=float(np.max(np.abs(cl))), updates=list(guide.records), trajectory=traj,
+        wall_time_s=time.perf_counter() - started,
+    )
+
+
+def _thin(t: np.ndarray, step: float) -> np.ndarray:
+    """Indices of samples at least ``step`` apart (always the first and the last)."""
+    keep = [0]
+    for i in range(1, t.size - 1):
+        if t[i] - t[keep[-1]] >= step:
+            keep.append(i)
+    if t.size > 1:
+        keep.append(t.size - 1)
+    return np.asarray(keep)
