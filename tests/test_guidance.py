@@ -1,0 +1,384 @@
+"""Guidance (issue 6): the re-planner engine, the truth simulation, the laws, Monte Carlo on Dask
+with its resumable store, and the ``guide``/``montecarlo`` commands.
+
+The 1,000-flight statistics are a benchmark (benchmarks/bench_guidance.py); here 50 closed-loop
+flights (planar truth, a re-plan every 10 s) carry the acceptance statistics.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from aeroassist.cli import main
+from aeroassist.dynamics.time_domain import time_functions
+from aeroassist.guidance import (
+    NOMINAL,
+    ClosedLoop,
+    DensityEstimator,
+    Dispersion,
+    DispersionModel,
+    OpenLoop,
+    StoredTrajectories,
+    context,
+    design,
+    fly,
+    sample_rng,
+    truth_problem,
+)
+from aeroassist.guidance.monte_carlo import MonteCarloSpec, run_montecarlo
+from aeroassist.guidance.store import SampleStore, StoreError
+from aeroassist.guidance.truth import TruthSettings, truth_equations
+from aeroassist.models.atmosphere import PerturbedAtmosphere
+from aeroassist.orbits import exit_delta_v2
+from aeroassist.solvers.fast import Replanner
+from conftest import REPO
+
+#: The closed loop of the tests: a re-plan every 10 s (the benchmark's is 5 s).
+LEAN = ClosedLoop(update_interval_s=10.0)
+#: A small stored table (the benchmark flies the default 7 rows); 2 off-nominal solves to make.
+TABLE = (0.85, 1.0, 1.15)
+STORED = StoredTrajectories(biases=TABLE)
+
+
+@pytest.fixture(scope="module")
+def des(report_problem):
+    """The report's unbounded case (c2bar = 1) with the tests' stored table."""
+    return design(report_problem, table_biases=TABLE)
+
+
+@pytest.fixture(scope="module")
+def replanner(des):
+    """The closed loop's compiled re-planner and the nominal plan on its grid."""
+    ctx = context(des, ClosedLoop())
+    return ctx.replanner, ctx.nominal_plan
+
+
+def state_on_plan(plan, e):
+    return plan.costates([e])[:2, 0]
+
+
+# -- the re-planner ------------------------------------------------------------------------------
+def test_replanner_jacobian_matches_finite_differences(replanner):
+    R, plan = replanner
+    grid = R.grid_from_plan(20.0, plan)
+    Z = plan.costates(grid) * 1.001
+    E, P = grid[None, :], np.array([0.1, 0.05])
+    d, A, B = R._jac(Z, E, P)
+    for i, c in ((0, 0), (7, 2), (21, 3), (R.N, 1)):
+        h = 1e-7 * max(1.0, abs(Z[c, i]))
+        Zp = Z.copy()
+        Zp[c, i] += h
+        fd = (R._res(Zp, E, P)[0] - d) / h
+        exact = np.zeros_like(d)
+        if i < R.N:
+            exact[:, i] = A[:, 4 * i + c]
+        if i > 0:
+            exact[:, i - 1] = B[:, 4 * (i - 1) + c]
+        assert np.max(np.abs(fd - exact)) <= 1e-4 * np.max(np.abs(exact))
+
+
+def test_replanner_compiled_and_virtual_machine_agree(report_problem, replanner):
+    R, plan = replanner
+    vm = Replanner(report_problem, intervals=R.N, n_params=R.n_params, compiled=False)
+    assert R.backend == "compiled C" and vm.backend == "virtual machine"
+    grid = R.grid_from_plan(24.0, plan)
+    Z, E, P = plan.costates(grid), grid[None, :], np.array([-0.2, 0.1])
+    for a, b in zip(R._jac(Z, E, P), vm._jac(Z, E, P)):
+        assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * np.max(np.abs(b)))
+
+
+def test_replanner_reproduces_the_nominal_optimum_at_fourth_order(report_problem, des):
+    """From the entry state at the model's density the re-plan is the nominal optimum; its
+    co-states at entry converge to the indirect solution's like a 4th-order scheme."""
+    p_nom = np.array([des.p_V[0], des.p_gamma[0]])
+    x0 = (report_problem.entry.speed_km_s, report_problem.entry.gamma_rad)
+    errors = []
+    for N in (40, 80):
+        R = Replanner(report_problem, intervals=N, n_params=2)
+        grid = R.grid_from_plan(report_problem.e1, e_plan=des.e, t_plan=des.t)
+        guess = context(des, ClosedLoop()).nominal_plan
+        res = R.solve(report_problem.e1, x0, guess, grid=grid, exit="exact", max_iter=30)
+        assert res.converged, res.message
+        V, g = res.plan.exit_state
+        assert V == report_problem.exit.speed_km_s and g == report_problem.exit.gamma_rad
+        errors.append(np.max(np.abs(res.plan.Z[2:, 0] / p_nom - 1.0)))
+    assert errors[0] < 1e-2
+    assert errors[1] < errors[0] / 8.0  # 4th order would be 16
+
+
+def test_late_replan_needs_the_penalty_form_of_the_exit_conditions(replanner):
+    """From t ~ 230 s the exit is controllable in one direction only: 2 % less density and the
+    exact exit conditions have no (Newton-reachable) solution, the penalty form has one that
+    misses the exit state by less than 1e-4."""
+    R, plan = replanner
+    e0 = 29.0
+    x0 = state_on_plan(plan, e0)
+    P = (math.log(0.98), 0.0)
+    exact = R.solve(e0, x0, plan, params=P, exit="exact", homotopy_budget=0)
+    both = R.solve(e0, x0, plan, params=P)
+    assert not exact.converged
+    assert both.converged and both.exit == "penalty"
+    V, g = both.plan.exit_state
+    assert abs(V - R.target[0]) < 1e-4 and abs(g - R.target[1]) < 1e-4
+
+
+def test_homotopy_from_the_previous_plan_recovers_a_failed_warm_start(replanner):
+    R, plan = replanner
+    e0 = 24.0
+    z = state_on_plan(plan, e0)
+    x0 = (z[0] + 0.005, z[1] + 0.001)
+    P = (math.log(0.8), 0.0)
+    direct = R.solve(e0, x0, plan, params=P, homotopy_budget=0)
+    res = R.solve(e0, x0, plan, params=P)
+    assert not direct.converged
+    assert res.converged and res.steps > 1
+    assert np.allclose(res.plan.Z[:2, 0], x0, rtol=0, atol=1e-12)
+    assert res.nit <= 10 + 10 + 40  # direct attempts plus the homotopy budget
+
+
+# -- dispersions, truth and estimation -------------------------------------------------------------
+def test_dispersions_are_drawn_per_sample_and_within_their_ranges():
+    m = DispersionModel()
+    a, b = m.sample_index(5, 3), m.sample_index(5, 3)
+    assert a == b
+    assert m.sample_index(5, 4) != a and m.sample_index(6, 3) != a
+    draws = [m.sample(sample_rng(1, i)) for i in range(200)]
+    assert all(0.7 <= d.density_bias <= 1.3 and abs(d.scale_height_error) <= 0.1
+               and 0.9 <= d.cd0_scale <= 1.1 and 0.9 <= d.k_scale <= 1.1
+               and abs(d.entry_gamma_error_rad) <= math.radians(0.1) and d.profile_rms == 0.1
+               for d in draws)
+    assert np.std([d.density_bias for d in draws]) > 0.1  # uniform over +-30 %: sigma 0.17
+
+
+def test_truth_problem_and_its_compiled_equations(report_problem):
+    d = Dispersion(density_bias=1.2, scale_height_error=-0.05, profile_rms=0.1, profile_seed=9,
+                   cd0_scale=1.1, k_scale=0.95, entry_gamma_error_rad=1e-3)
+    truth = truth_problem(report_problem, d)
+    atm = truth.atmosphere
+    assert isinstance(atm, PerturbedAtmosphere) and atm.density_bias == 1.2
+    assert truth.vehicle.C_D0 == pytest.approx(0.055) and truth.vehicle.K == pytest.approx(1.33)
+    assert truth.entry.gamma_rad == report_problem.entry.gamma_rad + 1e-3
+    eqs = truth_equations(report_problem)
+    p = eqs.parameters(truth)
+    ref = time_functions(truth)
+    for x in ([6480.0, 9.0, -0.01], [6472.0, 8.2, 0.02]):
+        x = np.array(x)
+        a = np.asarray(ref.planar(x, 0.4)).ravel()
+        b = eqs.planar(x, 0.4, p)[0].ravel()
+        assert np.allclose(a, b, rtol=1e-13, atol=0)
+        x6 = np.array([0.1, 0.0, *x, 0.0])
+        a = np.asarray(ref.full(x6, 0.4, 0.0, report_problem.earth.rotation_rad_s)).ravel()
+        b = eqs.full(x6, 0.4, p)[0].ravel()
+        assert np.allclose(a, b, rtol=1e-13, atol=1e-20)
+
+
+def test_estimator_recovers_a_bias_and_a_scale_height_error(report_problem):
+    """With a bias b and a scale-height error s of the exponential atmosphere, log k(h) is
+    exactly linear in h: log b - (h - 100)(1/(1 + s) - 1)/beta."""
+    b, s = 1.25, -0.08
+    truth = truth_problem(report_problem, Dispersion(density_bias=b, scale_height_error=s))
+    est = DensityEstimator(report_problem, terms=2, prior=0.0)
+    h = np.linspace(96.0, 127.0, 40)
+    r = report_problem.earth.radius_km + h
+    V, C_L = np.full(h.shape, 8.5), np.full(h.shape, 0.3)
+    drag = truth_equations(report_problem).path(r[None, :], V[None, :], C_L[None, :],
+                                                truth_equations(report_problem)
+                                                .parameters(truth))[3]
+    est.add(np.arange(h.size), r, V, C_L, np.asarray(drag).ravel())
+    P = est.params(h.size)
+    beta = report_problem.atmosphere.scale_height_km
+    for hh in (97.0, 112.0, 126.0):
+        expected = b * math.exp(-(hh - 100.0) * (1.0 / (1.0 + s) - 1.0) / beta)
+        assert est.factor(P, hh) == pytest.approx(expected, rel=1e-9)
+
+
+# -- flights -------------------------------------------------------------------------------------
+@pytest.mark.parametrize("law", [OpenLoop(), STORED, ClosedLoop()],
+                         ids=lambda law: law.name)
+def test_with_the_model_density_every_law_flies_the_nominal_exit(des, law):
+    f = fly(des, law, NOMINAL)
+    assert f.outcome == "exit"
+    assert abs(f.exit_V_error) <= 1e-4 and abs(f.exit_gamma_error) <= 1e-4
+    assert abs(f.delta_v2_error_km_s) <= 1e-4
+    assert f.failed_updates == 0
+    if law.name == "closed-loop":
+        assert f.update_count >= 60  # 333 s at one re-plan every 5 s
+
+
+def test_closed_loop_learns_a_density_bias_and_hits_the_exit(des):
+    f = fly(des, ClosedLoop(), Dispersion(density_bias=1.3))
+    assert f.outcome == "exit" and f.failed_updates == 0
+    assert f.updates[-1].density_factor == pytest.approx(1.3, rel=1e-9)
+    assert abs(f.exit_V_error) < 1e-5 and abs(f.exit_gamma_error) < 1e-5
+
+
+def test_open_loop_and_stored_table_cannot_absorb_what_the_closed_loop_does(des):
+    """A 15 % denser atmosphere with a 5 % smaller scale height: the energy-scheduled nominal
+    control dives to the floor, the stored table exits far off, the closed loop on target."""
+    d = Dispersion(density_bias=1.15, scale_height_error=-0.05)
+    ol, st, cl = (fly(des, law, d) for law in (OpenLoop(), STORED, LEAN))
+    assert ol.outcome == "impact"
+    assert cl.outcome == "exit" and abs(cl.delta_v2_error_km_s) < 0.002
+    assert st.outcome != "exit" or abs(st.delta_v2_error_km_s) > 10 * abs(cl.delta_v2_error_km_s)
+
+
+def test_full_equations_with_rotation_are_flown_and_corrected(des):
+    """The full model (1)-(6) over the rotating Earth (eastward, equatorial) departs from the
+    planar design: the open loop skips out, the closed loop exits with a tenth of its dV2 error.
+    What it leaves is the Coriolis term 2 omega cos(psi) of (5), ~1.5e-4 rad/s, which lift can no
+    longer cancel in the thin air of the last ~100 s (about 15 mrad of exit angle)."""
+    settings = TruthSettings(model="full")
+    ol = fly(des, OpenLoop(), NOMINAL, settings=settings)
+    cl = fly(des, LEAN, NOMINAL, settings=settings)
+    assert ol.outcome == "skip"
+    assert cl.outcome == "exit" and cl.failed_updates == 0
+    assert abs(cl.delta_v2_error_km_s) < 0.1 * abs(ol.delta_v2_error_km_s)
+    assert abs(cl.exit_V_error) < 0.005 and 0.005 < cl.exit_gamma_error < 0.025
+
+
+# -- Monte Carlo ----------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def mc50(des, tmp_path_factory):
+    """50 dispersed closed-loop flights (the acceptance dispersions), in this process."""
+    spec = MonteCarloSpec(des, LEAN, DispersionModel(), seed=2024)
+    path = tmp_path_factory.mktemp("mc50") / "samples.sqlite"
+    stats = run_montecarlo(spec, 50, path)
+    return spec, path, stats
+
+
+@pytest.mark.slow
+def test_closed_loop_monte_carlo_50_flights(mc50):
+    _, _, s = mc50
+    assert s["samples"] == 50
+    assert s["exit_fraction"] == 1.0
+    assert s["dv2_within_20ms_fraction"] >= 0.99
+    assert s["peak_qdot_w_cm2"]["max"] < 100.0
+    for key in ("exit_V_error", "exit_gamma_error", "delta_v2_km_s", "peak_qdot_w_cm2",
+                "peak_load_g"):
+        assert s[key]["n"] == 50
+        assert all(s[key][m] is not None for m in ("mean", "std", "p99"))
+    g = s["guidance_updates"]
+    assert g["count"] >= 50 * 30 and g["failed_fraction"] < 0.05
+
+
+@pytest.mark.slow
+def test_local_dask_cluster_stores_the_same_bits(mc50, tmp_path):
+    spec, path, _ = mc50
+    n = 4
+    run_montecarlo(spec, n, tmp_path / "samples.sqlite", workers=2)
+    with SampleStore(path, spec.definition(), resume=True) as a, \
+            SampleStore(tmp_path / "samples.sqlite", spec.definition(), resume=True) as b:
+        assert b.raw_rows() == a.raw_rows()[:n]
+
+
+def test_store_refuses_another_run_and_an_unasked_resume(des, tmp_path):
+    spec = MonteCarloSpec(des, OpenLoop(), DispersionModel(), seed=3)
+    path = tmp_path / "samples.sqlite"
+    run_montecarlo(spec, 2, path)
+    with pytest.raises(StoreError, match="--resume"):
+        run_montecarlo(spec, 3, path)
+    other = MonteCarloSpec(des, OpenLoop(), DispersionModel(), seed=4)
+    with pytest.raises(StoreError, match="another definition"):
+        run_montecarlo(other, 3, path, resume=True)
+    s = run_montecarlo(spec, 3, path, resume=True)
+    assert s["samples"] == 3
+
+
+@pytest.mark.slow
+def test_killed_montecarlo_resumes_with_every_sample_once(report_problem, tmp_path):
+    """SIGKILL a CLI run after some samples are stored; --resume finishes it; every index is
+    stored once and the samples equal a clean run's, bit for bit."""
+    n = 16
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "aeroassist", "montecarlo", "--law", "open-loop",
+           "--samples", str(n), "--seed", "11", "--out", str(out)]
+    env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    db = out / "samples.sqlite"
+    stored = 0
+    deadline = time.monotonic() + 120.0
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+            if db.exists():
+                try:
+                    with sqlite3.connect(db, timeout=1.0) as con:
+                        stored = con.execute("SELECT COUNT(*) FROM samples").fetchone()[0]
+                except sqlite3.OperationalError:
+                    continue
+                if stored >= 4:
+                    break
+        assert proc.poll() is None, "the run finished before it could be killed"
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    assert 4 <= stored < n
+    done = subprocess.run([*cmd, "--resume", "--json"], capture_output=True, text=True, env=env,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["samples"] == n
+    with sqlite3.connect(db) as con:
+        idx = [r[0] for r in con.execute("SELECT idx FROM samples ORDER BY idx")]
+    assert idx == list(range(n))
+    clean = tmp_path / "clean.sqlite"
+    spec = MonteCarloSpec(design(report_problem), OpenLoop(), DispersionModel(), seed=11)
+    run_montecarlo(spec, n, clean)
+    with SampleStore(db, spec.definition(), resume=True) as a, \
+            SampleStore(clean, spec.definition(), resume=True) as b:
+        assert a.raw_rows() == b.raw_rows()
+    for name in ("montecarlo.json", "index.html", "histograms.png", "exit_scatter.png",
+                 "fan.png"):
+        assert (out / name).stat().st_size > 0
+    assert (out / "histograms.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    page = (out / "index.html").read_text()
+    assert "open-loop" in page and f"{n} flights" in page
+    on_disk = json.loads((out / "montecarlo.json").read_text())
+    for key in ("law", "samples", "seed", "exit_fraction", "skip_fraction", "impact_fraction",
+                "dv2_within_20ms_fraction"):
+        assert key in on_disk
+    for key in ("exit_V_error", "exit_gamma_error", "delta_v2_km_s", "peak_qdot_w_cm2",
+                "peak_load_g"):
+        assert set(on_disk[key]) >= {"mean", "std", "p99"}
+
+
+# -- the commands ----------------------------------------------------------------------------------
+def test_guide_command_flies_the_closed_loop(capsys, des):
+    code = main(["guide", "--law", "closed-loop", "--density-bias", "1.2", "--json"])
+    out = capsys.readouterr().out
+    assert code == 0
+    data = json.loads(out)
+    assert data["outcome"] == "exit" and data["failed_updates"] == 0
+    assert abs(data["exit_V_error"]) < 1e-5 and abs(data["exit_gamma_error"]) < 1e-5
+    assert data["dispersion"]["density_bias"] == 1.2
+
+
+def test_guide_replays_a_monte_carlo_sample(capsys, des):
+    code = main(["guide", "--law", "open-loop", "--seed", "3", "--sample", "2", "--json"])
+    data = json.loads(capsys.readouterr().out)
+    assert code == 0
+    f = fly(des, OpenLoop(), DispersionModel().sample_index(3, 2))
+    assert data["outcome"] == f.outcome
+    assert data["peak_qdot_w_cm2"] == f.peak_qdot_w_cm2
+    assert data["dispersion"] == json.loads(json.dumps(f.dispersion.as_dict()))
+
+
+def test_guidance_commands_report_user_errors(capsys):
+    assert main(["guide", "--law", "sideways"]) == 2
+    assert main(["montecarlo", "--law", "open-loop", "--samples", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("aeroassist: error:") == 2 and "Traceback" not in err
+
+
+def test_nominal_delta_v2_is_the_orbit_one(des, report_problem):
+    assert des.delta_v2_km_s == pytest.approx(exit_delta_v2(report_problem), abs=1e-9)
