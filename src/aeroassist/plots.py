@@ -74,7 +74,7 @@ class Curve:
     label: str
     solution: Solution
     color: str = COLORS[0]
-    linestyle: str = "-"
+    linestyle: str | tuple = "-"
     limits: bool = True
     costates: bool = True
 
@@ -164,7 +164,7 @@ def trajectory_figure(curves: Sequence[Curve], *, x: str = "t", title: str = "",
                 ax.plot([], [], color=c.color, linestyle=c.linestyle, label=c.label)
                 continue
             ys = np.asarray(tr[p.key], dtype=float)[idx] * p.scale
-            ax.plot(xs, ys, color=c.color, linestyle=c.linestyle, linewidth=1.3,
+            ax.plot(xs, ys, color=c.color, linestyle=c.linestyle, linewidth=1.4,
                     label=c.label)
             for value, name in lims.get(p.key, []):
                 seen = drawn.setdefault(p.key, [])
@@ -174,6 +174,11 @@ def trajectory_figure(curves: Sequence[Curve], *, x: str = "t", title: str = "",
                 ax.axhline(value, color=c.color, linestyle=":", linewidth=1.1)
     for ax, p in zip(axes, panels):
         _label_limits(ax, drawn.get(p.key, []))
+        if p.key in ("p_V", "p_gamma") and not any(c.costates for c in curves):
+            ax.text(0.5, 0.5, "not drawn: the multipliers of a\nmin-max solution belong to its\n"
+                    "peak objective, not to J", transform=ax.transAxes, ha="center",
+                    va="center", fontsize=8, color="0.35")
+            ax.set_yticks([])
     for k, (ax, p) in enumerate(zip(axes, panels)):
         if k >= len(panels) - ncol:  # the bottom row carries the shared axis's label
             ax.set_xlabel(_X[x])
@@ -235,7 +240,9 @@ def altitude_speed_figure(curves: Sequence[Curve], *, title: str = "") -> Figure
     """
     if not curves:
         raise ValueError("altitude_speed_figure: no curve to draw")
-    fig = Figure(figsize=(6.4, 4.6), layout="constrained")
+    ncol = 2 if max(len(c.label) for c in curves) <= 38 else 1
+    rows = math.ceil((len(curves) + 3) / ncol)  # the curves and the entry, exit, lowest marks
+    fig = Figure(figsize=(6.4, 4.4 + 0.17 * rows), layout="constrained")
     ax = fig.subplots()
     marked = False
     for c in curves:
@@ -270,7 +277,8 @@ def altitude_speed_figure(curves: Sequence[Curve], *, title: str = "") -> Figure
     ax.invert_xaxis()  # the pass runs from high speed to low, left to right
     ax.grid(True, linewidth=0.4, alpha=0.5)
     ax.margins(x=0.12, y=0.08)
-    ax.legend(fontsize=8, loc="upper center")
+    fig.legend(*ax.get_legend_handles_labels(), fontsize=8, loc="outside lower center",
+               ncol=ncol, frameon=False)
     if title:
         ax.set_title(title, fontsize=10)
     return fig

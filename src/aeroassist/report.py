@@ -169,7 +169,7 @@ class CurveData:
     label: str
     solution: Any
     color: str
-    linestyle: str
+    linestyle: Any
     costates: bool
 
     def curve(self) -> plots.Curve:
@@ -236,6 +236,9 @@ def case_figure_specs(c: CaseResult) -> list[FigureSpec]:
     return specs
 
 
+_OVERLAY_STYLES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1, 1, 1)), (0, (8, 2)))
+
+
 def group_figure_specs(result: StudyResult) -> list[FigureSpec]:
     """The overlays: one figure set per group of cases, one line per successful case."""
     specs: list[FigureSpec] = []
@@ -244,7 +247,9 @@ def group_figure_specs(result: StudyResult) -> list[FigureSpec]:
         if not ok:
             continue
         title = GROUPS.get(gname, gname)
-        curves = tuple(CurveData(c.case.title, _light(c.solution), plots.COLORS[i % 8], "-",
+        # distinct dashes as well as colours: passes that coincide stay distinguishable
+        curves = tuple(CurveData(c.case.title, _light(c.solution), plots.COLORS[i % 8],
+                                 _OVERLAY_STYLES[i % len(_OVERLAY_STYLES)],
                                  c.case.objective == "cost") for i, c in enumerate(ok))
         for x, what in (("t", "against time"), ("e", "against energy")):
             specs.append(FigureSpec(
