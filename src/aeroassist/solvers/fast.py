@@ -60,6 +60,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -186,7 +187,8 @@ class CFunction:
     CasADi's own call converts every argument and result to and from its matrix type, which
     costs more than the evaluation itself at this size (~0.2 ms per call); here the generated C
     entry point ``name(arg, res, iw, w, mem)`` is called on the arrays' memory directly.  Inputs
-    and outputs are dense and column-major.  Not thread-safe (one work area per instance).
+    and outputs are dense and column-major.  Calls are serialised by a lock (one work area per
+    instance), so threads may share an instance.
     """
 
     def __init__(self, path: str, fn: ca.Function) -> None:
@@ -208,6 +210,7 @@ class CFunction:
         self._in = [fn.size_in(i) for i in range(fn.n_in())]
         self._out = [fn.size_out(i) for i in range(fn.n_out())]
         self._lib = lib  # keep the library loaded
+        self._lock = threading.Lock()
         self.name = name
 
     def bound(self, inputs, outputs):
@@ -233,6 +236,10 @@ class CFunction:
     def __call__(self, *args) -> tuple[np.ndarray, ...]:
         if len(args) != len(self._in):
             raise ValueError(f"{self.name}: {len(self._in)} inputs expected, got {len(args)}")
+        with self._lock:
+            return self._call(args)
+
+    def _call(self, args) -> tuple[np.ndarray, ...]:
         keep = []
         for i, (a, shape) in enumerate(zip(args, self._in)):
             arr = np.asarray(a, dtype=float)
