@@ -43,13 +43,26 @@ def _guess_arrays(guess, problem, n_mesh: int):
         e_g = np.asarray(guess.e, float)
         Zg = np.asarray(guess.Z, float)
         Z_fn = None
-    # Map the guess onto the problem's energy interval (continuation may have moved e1, e2).
-    s_g = (e_g - e_g[0]) / (e_g[-1] - e_g[0])
     s = clustered_grid(n_mesh)
-    if Z_fn is not None and np.isclose(e_g[0], problem.e1) and np.isclose(e_g[-1], problem.e2):
-        Z = Z_fn(problem.e1 + (problem.e2 - problem.e1) * s)
-    else:
-        Z = np.vstack([np.interp(s, s_g, row) for row in Zg])
+    same = np.isclose(e_g[0], problem.e1) and np.isclose(e_g[-1], problem.e2)
+    if Z_fn is not None and same:
+        return s, Z_fn(problem.e1 + (problem.e2 - problem.e1) * s)
+    # Map the guess onto the problem's energy interval (continuation may have moved e1, e2) at
+    # the same fraction s of the interval, keeping the *altitude* profile: V is re-derived from
+    # the guess's radius and the new energy, r = 2 mu / (V^2 + 2e) (eq. 19).  Keeping V instead
+    # would move the pass by kilometres where the energy-domain rates are steepest.
+    s_g = (e_g - e_g[0]) / (e_g[-1] - e_g[0])
+    Zs = (Z_fn(e_g[0] + (e_g[-1] - e_g[0]) * s) if Z_fn is not None
+          else np.vstack([np.interp(s, s_g, row) for row in Zg]))
+    if same:
+        return s, Zs
+    mu = problem.earth.mu_km3_s2
+    e_old = e_g[0] + (e_g[-1] - e_g[0]) * s
+    e_new = problem.e1 + (problem.e2 - problem.e1) * s
+    r = 2.0 * mu / (Zs[0] ** 2 + 2.0 * e_old)
+    V2 = 2.0 * mu / r - 2.0 * e_new
+    Z = Zs.copy()
+    Z[0] = np.sqrt(np.maximum(V2, 1e-6))
     return s, Z
 
 

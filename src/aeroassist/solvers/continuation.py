@@ -48,6 +48,11 @@ class BlendedAtmosphere(Atmosphere):
                       + self.w * ca.log(self.b.density_expr(h)))
 
 
+#: Altitude (km) about which exponential atmospheres are interpolated (the report's pass is at
+#: 95-127 km).
+_PASS_ALTITUDE_KM = 100.0
+
+
 def _lerp(a: float, b: float, w: float) -> float:
     return a + w * (b - a)
 
@@ -58,9 +63,16 @@ def _atmosphere_at(a: Atmosphere, b: Atmosphere, w: float) -> Atmosphere:
     if w == 1.0:
         return b
     if isinstance(a, ExponentialAtmosphere) and isinstance(b, ExponentialAtmosphere):
+        # interpolate log-density at the pass altitude and 1/beta: the density where the vehicle
+        # flies then changes evenly along the path (interpolating rho0 and beta instead moves it
+        # by a factor exp(h/beta) that is steepest exactly there)
+        h = _PASS_ALTITUDE_KM
+        la = math.log(a.rho0_kg_km3) - h / a.scale_height_km
+        lb = math.log(b.rho0_kg_km3) - h / b.scale_height_km
+        inv_beta = _lerp(1.0 / a.scale_height_km, 1.0 / b.scale_height_km, w)
         return ExponentialAtmosphere(
-            math.exp(_lerp(math.log(a.rho0_kg_km3), math.log(b.rho0_kg_km3), w)),
-            _lerp(a.scale_height_km, b.scale_height_km, w),
+            math.exp(_lerp(la, lb, w) + h * inv_beta),
+            1.0 / inv_beta,
             _lerp(a.top_altitude_km, b.top_altitude_km, w),
         )
     return BlendedAtmosphere(a, b, w)
