@@ -235,10 +235,15 @@ def _check_limit(sol, name, limit, free):
     return c
 
 
+def heating_limited():
+    """The pass with the heating rate limited to 90 % of the unconstrained peak (c2bar = 1)."""
+    limit = 0.9 * float(np.max(direct(1.0).trajectory["qdot_w_cm2"]))
+    return direct(1.0, qdot_max_w_cm2=limit), limit
+
+
 def test_heating_limit_at_90_percent_of_the_unconstrained_peak():
     free = direct(1.0)
-    limit = 0.9 * float(np.max(free.trajectory["qdot_w_cm2"]))
-    sol = direct(1.0, qdot_max_w_cm2=limit)
+    sol, limit = heating_limited()
     c = _check_limit(sol, "qdot_max", limit, free)
     assert np.max(sol.trajectory["qdot_w_cm2"]) <= limit * (1 + 1e-6)  # on the mesh
     assert c["max_value"] == pytest.approx(limit, rel=1e-6)
@@ -254,6 +259,7 @@ def test_load_factor_limit_that_binds():
     assert sol.verification["time_domain_peak_load_g"] <= limit * 1.005
 
 
+@pytest.mark.slow
 def test_load_factor_limit_with_bounded_control():
     free = direct(1.0, (-1.0, 1.0))
     sol = direct(1.0, (-1.0, 1.0), load_max_g=5.0)
@@ -313,7 +319,7 @@ def test_an_exit_speed_the_vehicle_cannot_reach_is_infeasible():
 
 # -- the result -------------------------------------------------------------------------------
 def test_solution_carries_every_trajectory_array_and_serialises():
-    sol = direct(1.0, qdot_max_w_cm2=75.4)
+    sol, _ = heating_limited()
     tr = sol.trajectory
     n = tr["e"].size
     for k in ("e", "t", "V", "gamma", "C_L", "p_V", "p_gamma", "altitude_km", "qdot_w_cm2",

@@ -850,8 +850,9 @@ class _DirectSolve:
         o = {"print_level": 0, "sb": "yes", "tol": self.o.ipopt_tol, "max_iter": self.o.max_iter,
              "acceptable_tol": 1e-7, "acceptable_iter": 10, "mu_strategy": "adaptive",
              "bound_relax_factor": 1e-10}
-        if mode == "warm":
-            o.update(mu_init=1e-4)
+        if mode == "warm":  # a refined mesh, from the interpolated solution and co-states
+            o.update(mu_init=1e-6, warm_start_init_point="yes", warm_start_bound_push=1e-8,
+                     warm_start_mult_bound_push=1e-8, warm_start_slack_bound_push=1e-8)
         elif mode == "continue":  # the same NLP with a changed parameter, from its solution
             o.update(mu_init=1e-6, warm_start_init_point="yes", warm_start_bound_push=1e-8,
                      warm_start_mult_bound_push=1e-8, warm_start_slack_bound_push=1e-8)
@@ -1091,7 +1092,13 @@ class _DirectSolve:
             lam0 = new.multipliers_from_costates(p, J_ref)
             nxt = self._solve(new, w0, J_ref, "warm", lam_g0=lam0)
             if not nxt.converged:
-                return nxt, False, f"NLP on {new.N} intervals: {nxt.ipopt_status}"
+                # the problem was solved on the coarser mesh: whatever IPOPT says, this is a
+                # failure of the method, not evidence of infeasibility
+                res.forced_status = Status.NLP_FAILED
+                res.infeasible_detail = ""
+                return res, False, (f"IPOPT stopped with {nxt.ipopt_status} on the refined mesh "
+                                    f"of {new.N} intervals; the pass shown is the one of the "
+                                    f"previous mesh ({tr.N} intervals)")
             change = abs(nxt.J - res.J) / max(abs(nxt.J), 1e-300)
             if tr.minmax:
                 change = abs(nxt.arrays()[4] - s) / max(abs(s), 1e-300)
@@ -1562,8 +1569,13 @@ def _assemble(run: _DirectSolve, res: _NLPResult, hodograph: _NLPResult, mesh_ok
         status = res.status
         if status == Status.INFEASIBLE:
             detail = res.infeasible_detail or _infeasibility_detail(run, res)
+        elif res.forced_status == Status.NLP_FAILED:
+            detail = note
         else:
             detail = f"IPOPT: {res.ipopt_status} on {tr.N} intervals"
+            if any(v is not None for v in dataclasses.astuple(run.limits)):
+                detail += ("; no pass meeting the path limits was found, which suggests (but "
+                           "does not prove) that they cannot all be met")
     elif trust_hit:
         status = Status.DEGENERATE_CONTROL
         rng = ", ".join(f"[{a:.4f}, {b:.4f}]" for a, b in trust_hit[:4])
