@@ -186,3 +186,38 @@ def test_solution_json_fields(tmp_path):
     for k in ("exit_V_error", "exit_gamma_error", "exit_radius_error_km"):
         assert math.isfinite(d["verification"][k])
     assert d["cost"] == pytest.approx(solved(1.0).cost, rel=1e-7)
+
+
+def test_continuation_reaches_problems_single_shooting_cannot():
+    """From the report's solution, continuation reaches a changed drag polar (C_D0 = 0.07) and a
+    changed exit state (V = 7.9 km/s), where single shooting from the same start fails for the
+    exit change (the report's small radius of convergence, section 5)."""
+    import dataclasses
+
+    from aeroassist import BoundaryState
+    from aeroassist.solvers import continue_to
+
+    base = solved(1.0)
+    p = TransferProblem.report_case(1.0)
+    exit_change = p.replace(exit=BoundaryState(7.9, 0.01))
+    assert not solve_shooting(exit_change, base, throw=False, verify=False).success
+    sol = continue_to(base, exit_change)
+    assert sol.success and sol.trajectory["V"][-1] == pytest.approx(7.9, abs=1e-7)
+    drag = p.replace(vehicle=dataclasses.replace(p.vehicle, C_D0=0.07))
+    sol2 = continue_to(base, drag)
+    assert sol2.success and sol2.cost > base.cost
+    assert len(sol.extra["continuation"]["path"]) >= 2
+
+
+def test_no_initial_guess_fails_loudly_and_throws_only_when_asked(monkeypatch):
+    """When the automatic guess finds nothing, solve(throw=False) returns a failed Solution with
+    NO_INITIAL_GUESS and no trajectory; solve() raises SolveError."""
+    from aeroassist.solvers import initial_guess
+
+    monkeypatch.setattr(initial_guess, "search", lambda problem, **kw: [])
+    problem = TransferProblem.report_case(1.0)
+    sol = solve(problem, throw=False)
+    assert not sol.success and sol.status == Status.NO_INITIAL_GUESS
+    assert not np.any(np.isfinite(sol.trajectory["V"]))
+    with pytest.raises(SolveError):
+        solve(problem)

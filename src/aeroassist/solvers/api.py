@@ -7,7 +7,7 @@ import time
 
 from .collocation import solve_collocation
 from .multiple_shooting import solve_multiple_shooting
-from .result import Solution, Status, message_for
+from .result import Solution, SolveError, Status, message_for
 from .shooting import solve_shooting
 
 METHODS = ("auto", "shooting", "multiple-shooting", "collocation")
@@ -57,7 +57,12 @@ def solve(
     started = time.perf_counter()
     auto = guess is None
     if auto:
-        guess = automatic_guess(problem, method=method)
+        try:
+            guess = automatic_guess(problem, method=method)
+        except SolveError as exc:
+            if throw:
+                raise
+            return dataclasses.replace(exc.solution, solve_time_s=time.perf_counter() - started)
         if isinstance(guess, Solution):  # continuation produced the target's solution already
             if guess.method == method or method == "auto" or not guess.success:
                 guess = dataclasses.replace(guess, solve_time_s=time.perf_counter() - started)
@@ -131,7 +136,6 @@ def automatic_guess(problem, *, method: str = "auto"):
     from ..problem import TransferProblem
     from .continuation import continue_to
     from .initial_guess import search
-    from .result import SolveError
 
     final = "multiple-shooting" if method == "auto" else method
     if problem.cl_bounds is None:
