@@ -50,11 +50,11 @@ The unbounded problem has no minimiser for a direct method
 ``c1bar V^3 / C_D`` decreases as ``|C_L| -> inf``: infinite drag dissipates the energy at once at
 the entry altitude, and the infimum of J (~2.2 for c2bar = 1) is approached by ever larger
 ``|C_L|``, not attained.  The report's trajectory is a *strict local* minimum (reduced Hessian
-positive definite, smallest eigenvalue ~2e-4 on a 100-interval mesh -- weak).  For a problem
-without C_L bounds the direct method therefore imposes a trust bound ``|C_L| <= cl_trust`` (3 by
-default, above the report's largest C_L of 2.02).  If it is inactive at the solution, the
-solution is a local minimum of the unbounded problem (the report's, from the generic start); if
-it is active, the solve ends with ``Status.DEGENERATE_CONTROL``.
+positive definite on a 100-interval Hermite-Simpson mesh, smallest eigenvalue ~1.7e-4 -- weak).
+For a problem without C_L bounds the direct method therefore imposes a trust bound ``|C_L| <=
+cl_trust`` (3 by default, above the report's largest C_L of 2.02).  If it is inactive at the
+solution, the solution is a local minimum of the unbounded problem (the report's, from the
+generic start); if it is active, the solve ends with ``Status.DEGENERATE_CONTROL``.
 
 Co-state estimates
 ------------------
@@ -923,9 +923,13 @@ class _DirectSolve:
             w0 = free.pack(V, gamma, C_L[1:])
             J_ref = _reference_cost(free, w0)
             lam0 = free.multipliers_from_costates(p, J_ref) if p is not None else None
-            # a start that converges needs < 200 iterations; failing fast leaves the decision to
-            # the reachability problem, which is quick and conclusive
-            res = self._solve(free, w0, J_ref, "start", lam_g0=lam0)
+            res = None
+            if lam0 is not None:  # a guess with co-states (an indirect solution): stay near it
+                res = self._solve(free, w0, J_ref, "warm", lam_g0=lam0)
+            if res is None or not res.converged:
+                # a start that converges needs < 200 iterations; failing fast leaves the decision
+                # to the reachability problem, which is quick and conclusive
+                res = self._solve(free, w0, J_ref, "start", lam_g0=lam0)
             if res.converged:
                 pre = res
                 break
