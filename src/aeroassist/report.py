@@ -459,7 +459,9 @@ _FAILED = "<span class='bad'>FAILED</span>"
 
 _CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:0 auto;
-max-width:1200px;padding:1.2em 2em 4em;color:#1b1b1b;line-height:1.45}
+max-width:1240px;padding:1.2em 1.5em 4em;color:#1b1b1b;line-height:1.45}
+table.compact{font-size:.78em}td.case{white-space:nowrap}
+table.compact th,table.compact td{padding:.2em .4em}
 h1{font-size:1.7em;margin-bottom:.2em}h2{margin-top:2em;border-bottom:2px solid #ddd;
 padding-bottom:.2em}h3{margin-top:1.6em}
 table{border-collapse:collapse;margin:.6em 0 1.2em;font-size:.9em}
@@ -536,7 +538,8 @@ def render_html(summary: Mapping[str, Any], images: Mapping[str, Sequence[tuple[
           f"</td>{val}<td>{_unit(r['unit'])}</td><td class='note'>{_esc(r['note'])}</td></tr>")
     w("</table>")
     # -- overview
-    w("<h2 id='overview'>All cases</h2><div class='wide'><table><tr><th>#</th><th>case</th>"
+    w("<h2 id='overview'>All cases</h2><div class='wide'><table class='compact'><tr><th>#</th>"
+      "<th>case</th>"
       "<th>status</th><th>method</th>")
     cols = ("J", "flight_time_s", "min_altitude_km", "peak_qdot_w_cm2", "max_gamma_deg",
             "C_L_min", "C_L_max", "delta_v1_km_s", "delta_v2_km_s", "aeroassisted_total_km_s",
@@ -547,8 +550,9 @@ def render_html(summary: Mapping[str, Any], images: Mapping[str, Sequence[tuple[
     w("</tr>")
     for i, c in enumerate(cases):
         st = _OK if c["success"] else _FAILED
-        w(f"<tr><td>{i + 1}</td><td><a href='#case-{_esc(c['name'])}'>{_esc(c['title'])}"
-          f"</a></td><td>{st}</td><td>{_esc(c['method'] or '—')}</td>")
+        w(f"<tr><td>{i + 1}</td><td class='case'><a href='#case-{_esc(c['name'])}' "
+          f"title='{_esc(c['title'])}'>{_esc(c['name'])}</a></td><td>{st}</td>"
+          f"<td>{_esc(c['method'] or '—')}</td>")
         for k in cols:
             w(_num(c["numbers"][k], f"cases.{i}.numbers.{k}", FORMATS[k]))
         w("</tr>")
@@ -566,13 +570,15 @@ def render_html(summary: Mapping[str, Any], images: Mapping[str, Sequence[tuple[
       f"when their J are within {summary['cross_check_rtol']:g} (relative); the "
       "re-integration, which flies the solution's C_L interpolated between its samples, when "
       f"within {summary['time_domain_rtol']:g} of the J of the solution flown.</p>")
-    w("<div class='wide'><table><tr><th>#</th><th>case</th><th>J indirect</th><th>J direct</th>"
+    w("<div class='wide'><table class='compact'><tr><th>#</th><th>case</th><th>J indirect</th>"
+      "<th>J direct</th>"
       "<th>J direct, time domain</th><th>J (30), time-domain re-integration</th>"
       "<th>re-integrated</th><th>spread of the methods</th><th>re-integration vs its "
       "source</th><th>verdict</th></tr>")
     for i, c in enumerate(cases):
         x = c["cross_check"]
-        w(f"<tr><td>{i + 1}</td><td>{_esc(c['title'])}</td>")
+        w(f"<tr><td>{i + 1}</td><td class='case' title='{_esc(c['title'])}'>"
+          f"{_esc(c['name'])}</td>")
         for k in ("J_indirect", "J_direct", "J_direct_time", "J_time_domain"):
             w(_num(x[k], f"cases.{i}.cross_check.{k}", FORMATS[k]))
         w(f"<td>{_esc(x['time_domain_of'] or '—')}</td>")
@@ -664,7 +670,8 @@ def _case_html(w, i: int, c: Mapping[str, Any], figs) -> None:
           "cross-check table.</div>")
     for which in ("indirect", "direct", "direct_time"):
         s = c[which]
-        if s is not None and not s["success"]:
+        # a failed case's box above lists every failed try; here, the failed cross-checks
+        if c["success"] and s is not None and not s["success"]:
             w(f"<div class='failbox'><b>{_esc(which)} method FAILED</b> ({_esc(s['method'])}): "
               f"{_esc(s['message'])}</div>")
     w("<table><tr><th>quantity</th><th>value</th><th>unit</th></tr>")
@@ -689,7 +696,7 @@ def _case_html(w, i: int, c: Mapping[str, Any], figs) -> None:
     w("</table>")
     for s_key in ("indirect", "direct"):
         s = c[s_key]
-        if s and s.get("constraints"):
+        if s and s["success"] and s.get("constraints"):
             w(f"<p class='note'>{s_key} path constraints: " + "; ".join(
                 _esc(f"{k['name']} ≤ {k['limit']:.6g} {k.get('unit', '')}: max "
                      f"{k.get('max_value', float('nan')):.6g}, active on e in "
