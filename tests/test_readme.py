@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import itertools
 import json
 import re
 import shutil
@@ -33,7 +34,7 @@ def _expected(code: str) -> list[str]:
     """The output a block promises: its comment lines right after a print (``# ...``)."""
     lines = code.splitlines()
     out = []
-    for prev, line in zip(lines, lines[1:]):
+    for prev, line in itertools.pairwise(lines):
         if line.startswith("# ") and prev.rstrip().endswith(")") and not prev.startswith("#"):
             out.append(line[2:])
     return out
