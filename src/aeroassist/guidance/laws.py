@@ -17,8 +17,11 @@ table), which :func:`context` builds once per process and caches.
 Between updates the closed loop flies the plan's ``C_L(e)`` -- the control law evaluated on the
 plan's state and co-states, densely sampled -- on the measured energy (``between="schedule"``,
 the default: it is the plan, flown the way the report flies a plan), or the control law on the
-plan's co-states at the *measured* state (``between="costate"``, a neighbouring-extremal-like
-feedback).  Both are measured in ``benchmarks/bench_guidance.py``.
+plan's co-states at the *measured* state (``between="costate"``).  The schedule is the choice:
+on 50 dispersed flights (``benchmarks/bench_guidance.py between``) it exits every time with an
+rms dV2 error of 0.9 m/s, while the co-state feedback fails to exit in 12 % and misses by up to
+100 m/s -- the co-states are those of the planned trajectory, and off it the control law turns
+their ill-determination late in the pass into wrong lift.
 """
 
 from __future__ import annotations

@@ -1,0 +1,275 @@
+"""Benchmark of the guidance (issue 6): re-plan time, the 1,000-flight Monte Carlo, throughput.
+
+Not a test (the Monte Carlo takes tens of minutes).  Run from the repository:
+
+    python benchmarks/bench_guidance.py update [--flights 40]
+    python benchmarks/bench_guidance.py montecarlo [--samples 1000] [--workers 2] [--out DIR]
+    python benchmarks/bench_guidance.py stored [--samples 200]
+    python benchmarks/bench_guidance.py between [--flights 50]
+    python benchmarks/bench_guidance.py throughput [--flights 40]
+
+* ``update``: every closed-loop guidance update (a warm re-solve of the remaining optimal pass
+  from the current state, :class:`~aeroassist.solvers.fast.Replanner`) of ``--flights``
+  dispersed flights (the acceptance dispersions, seed 99): median / p90 / max wall time, the
+  Newton iterations, and the fraction that fail to converge (and keep the last good plan).
+* ``montecarlo``: ``--samples`` dispersed flights per law -- open loop, stored table, closed
+  loop -- with the acceptance dispersions (seed 1), side by side.  Each law has its store in
+  ``--out`` and the run resumes (``--resume`` semantics), so an interrupted benchmark continues.
+* ``stored``: the stored-table law against its storage: tables of 7, 13 and 25 rows over the
+  density bias 0.7-1.3, flown on ``--samples`` flights dispersed in the density bias only (the
+  table's own parameter) and on the full acceptance dispersions, beside the open loop.
+* ``between``: what the closed loop flies between re-plans -- the plan's C_L(e)
+  (``schedule``, the default) or the control law on the plan's co-states at the measured state
+  (``costate``) -- on ``--flights`` dispersed flights (seed 5).
+* ``throughput``: the same ``--flights`` closed-loop flights on a local dask.distributed cluster
+  of 1 and of 2 worker processes: flights per second and the scaling efficiency
+  ``rate(2) / (2 rate(1))`` (the cluster start-up is excluded; the workers build their compiled
+  re-planner on their first flight, which is included).
+
+Wall-clock figures depend on the machine and on what else runs on it; benchmarks/README.md says
+what machine the recorded figures come from.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from aeroassist import TransferProblem
+from aeroassist.guidance import (
+    ClosedLoop,
+    DispersionModel,
+    OpenLoop,
+    StoredTrajectories,
+    design,
+    fly,
+)
+from aeroassist.guidance.design import DEFAULT_TABLE_BIASES
+from aeroassist.guidance.monte_carlo import MonteCarloSpec, fly_sample, run_montecarlo
+from aeroassist.guidance.store import SampleStore
+
+PROBLEM = TransferProblem.report_case(1.0)  # the report's unbounded case, c2bar = 1
+
+
+def _design():
+    return design(PROBLEM, table_biases=DEFAULT_TABLE_BIASES)
+
+
+def bench_update(args) -> dict:
+    des = _design()
+    law = ClosedLoop()
+    model = DispersionModel()
+    fly(des, law, model.sample_index(99, 0))  # build and load the compiled re-planner first
+    records = []
+    t0 = time.perf_counter()
+    for i in range(args.flights):
+        f = fly(des, law, model.sample_index(99, i))
+        records.extend(f.updates)
+    wall = time.perf_counter() - t0
+    times = np.array([u.time_s for u in records])
+    ok = np.array([u.converged for u in records])
+    nit = np.array([u.nit for u in records])
+    penalty = np.array([u.exit_mode == "penalty" for u in records])
+    out = {
+        "flights": args.flights,
+        "updates": int(times.size),
+        "median_ms": float(np.median(times) * 1e3),
+        "p90_ms": float(np.percentile(times, 90) * 1e3),
+        "p99_ms": float(np.percentile(times, 99) * 1e3),
+        "max_ms": float(np.max(times) * 1e3),
+        "median_converged_ms": float(np.median(times[ok]) * 1e3),
+        "failed_fraction": float(1.0 - ok.mean()),
+        "median_iterations": float(np.median(nit)),
+        "mean_iterations": float(np.mean(nit)),
+        "penalty_fraction_of_converged": float(penalty[ok].mean()),
+        "wall_s": wall,
+    }
+    print(f"closed-loop updates of {args.flights} dispersed flights: {out['updates']} updates")
+    print(f"  wall time per update: median {out['median_ms']:.2f} ms, p90 {out['p90_ms']:.2f}, "
+          f"p99 {out['p99_ms']:.1f}, max {out['max_ms']:.1f} ms")
+    print(f"  failed to converge: {out['failed_fraction'] * 100:.2f} % (last good plan kept)")
+    print(f"  Newton iterations: median {out['median_iterations']:.0f}, mean "
+          f"{out['mean_iterations']:.2f}; exit as a penalty in "
+          f"{out['penalty_fraction_of_converged'] * 100:.1f} % of the converged re-plans")
+    return out
+
+
+LAWS = {"open-loop": OpenLoop(), "stored": StoredTrajectories(), "closed-loop": ClosedLoop()}
+ROWS = (("exit_fraction", None, ""), ("skip_fraction", None, ""),
+        ("impact_fraction", None, ""), ("dv2_within_20ms_fraction", None, ""),
+        ("qdot_under_100_fraction", None, ""))
+STATS = (("exit_V_error", 1e3, "m/s"), ("exit_gamma_error", 1e3, "mrad"),
+         ("delta_v2_km_s", 1e3, "m/s"), ("delta_v2_error_km_s", 1e3, "m/s"),
+         ("peak_qdot_w_cm2", 1.0, "W/cm^2"), ("peak_load_g", 1.0, "g"))
+
+
+def _fmt(x, scale=1.0, f=".4g"):
+    return "—" if x is None or (isinstance(x, float) and not math.isfinite(x)) else \
+        f"{x * scale:{f}}"
+
+
+def bench_montecarlo(args) -> dict:
+    des = _design()
+    out_dir = Path(args.out)
+    results = {}
+    for name in args.laws.split(","):
+        law = LAWS[name]
+        spec = MonteCarloSpec(des, law, DispersionModel(), seed=args.seed)
+        t0 = time.perf_counter()
+
+        def progress(p, name=name):
+            if p.done % max(args.samples // 20, 1) == 0 or p.done == p.total:
+                print(f"  {name}: {p.done}/{p.total}  {p.rate:.2f}/s", file=sys.stderr,
+                      flush=True)
+
+        s = run_montecarlo(spec, args.samples, out_dir / f"{name}.sqlite", workers=args.workers,
+                           resume=True, progress=progress)
+        s["benchmark_wall_s"] = time.perf_counter() - t0
+        results[name] = s
+    names = list(results)
+    print(f"\n{args.samples} dispersed flights per law (seed {args.seed}; density bias "
+          "+-30 %, scale height +-10 %, profile 10 % rms at 10-60 km, C_D0 and K +-10 %, "
+          "entry gamma +-0.1 deg; planar truth)")
+    print("| | " + " | ".join(names) + " |")
+    print("|---|" + "---|" * len(names))
+    for key, _, _ in ROWS:
+        print(f"| {key} | " + " | ".join(_fmt(results[n][key], 1.0, ".4f") for n in names)
+              + " |")
+    for key, scale, unit in STATS:
+        for m in ("mean", "std", "p99"):
+            print(f"| {key} {m} ({unit}) | "
+                  + " | ".join(_fmt(results[n][key][m], scale) for n in names) + " |")
+    for n in names:
+        g = results[n]["guidance_updates"]
+        if n == "closed-loop" and g["count"]:
+            print(f"closed-loop updates: {g['count']}, failed {g['failed']} "
+                  f"({g['failed_fraction'] * 100:.2f} %), median {g['median_time_s'] * 1e3:.2f} "
+                  f"ms")
+        if "storage_bytes" in results[n]:
+            print(f"stored table: {results[n]['storage_bytes']} bytes")
+    return results
+
+
+def bench_stored(args) -> dict:
+    bias_only = DispersionModel(scale_height_error=0.0, profile_rms=0.0, cd0=0.0, k=0.0,
+                                entry_gamma_deg=0.0)
+    out = {}
+    cases = [("open-loop", None, OpenLoop())]
+    for rows in (7, 13, 25):
+        biases = tuple(float(b) for b in np.round(np.linspace(0.7, 1.3, rows), 4))
+        cases.append((f"stored {rows} rows", biases, StoredTrajectories(biases=biases)))
+    print(f"{args.samples} flights per column (seed {args.seed})")
+    print("| law | table bytes | dispersions | exit | skip | impact | within 20 m/s | "
+          "|dV2 err| p50 (m/s) | |dV2 err| p99 (m/s) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for label, biases, law in cases:
+        des = design(PROBLEM, table_biases=biases)
+        for dname, model in (("bias only", bias_only), ("all", DispersionModel())):
+            spec = MonteCarloSpec(des, law, model, seed=args.seed)
+            path = Path(args.out) / f"stored-{label.replace(' ', '-')}-{dname.replace(' ', '-')}"
+            s = run_montecarlo(spec, args.samples, f"{path}.sqlite", workers=args.workers,
+                               resume=True)
+            st = s["delta_v2_error_km_s"]
+            with SampleStore(f"{path}.sqlite", spec.definition(), resume=True) as store:
+                e = np.array([r["delta_v2_error_km_s"] for r in store.rows()
+                              if r["idx"] < args.samples])
+            e = np.abs(e[np.isfinite(e)]) * 1e3
+            size = des.table.storage_bytes if biases else 0
+            p50 = f"{np.median(e):.3g}" if e.size else "—"
+            print(f"| {label} | {size} | {dname} | {s['exit_fraction']:.3f} | "
+                  f"{s['skip_fraction']:.3f} | {s['impact_fraction']:.3f} | "
+                  f"{s['dv2_within_20ms_fraction']:.3f} | {p50} | "
+                  f"{_fmt(st['p99_abs'], 1e3)} |", flush=True)
+            out[f"{label} / {dname}"] = s
+    return out
+
+
+def bench_between(args) -> dict:
+    des = _design()
+    model = DispersionModel()
+    out = {}
+    print(f"{args.flights} dispersed closed-loop flights (seed 5) per mode")
+    print("| between updates | exit | |dV2 err| rms (m/s) | max (m/s) | failed re-plans | "
+          "wall s/flight |")
+    print("|---|---|---|---|---|---|")
+    for between in ("schedule", "costate"):
+        law = ClosedLoop(between=between)
+        t0 = time.perf_counter()
+        res = [fly(des, law, model.sample_index(5, i)) for i in range(args.flights)]
+        wall = (time.perf_counter() - t0) / args.flights
+        e = np.array([r.delta_v2_error_km_s for r in res]) * 1e3
+        fin = e[np.isfinite(e)]
+        failed = sum(r.failed_updates for r in res) / max(sum(r.update_count for r in res), 1)
+        exits = sum(r.outcome == "exit" for r in res) / len(res)
+        rms = float(np.sqrt(np.mean(fin**2))) if fin.size else math.nan
+        mx = float(np.max(np.abs(fin))) if fin.size else math.nan
+        print(f"| {between} | {exits:.3f} | {rms:.3f} | {mx:.3f} | {failed * 100:.2f} % | "
+              f"{wall:.2f} |", flush=True)
+        out[between] = {"exit_fraction": exits, "rms_m_s": rms, "max_m_s": mx,
+                        "failed_fraction": failed, "wall_s_per_flight": wall}
+    return out
+
+
+def bench_throughput(args) -> dict:
+    from dask.distributed import Client, LocalCluster
+
+    des = _design()
+    spec = MonteCarloSpec(des, ClosedLoop(), DispersionModel(), seed=7)
+    rates = {}
+    for workers in (1, 2):
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                          dashboard_address=None) as cluster, Client(cluster) as client:
+            spec_f = client.scatter(spec, broadcast=True)
+            t0 = time.perf_counter()
+            futures = [client.submit(fly_sample, spec_f, i, pure=False)
+                       for i in range(args.flights)]
+            client.gather(futures)
+            wall = time.perf_counter() - t0
+        rates[workers] = args.flights / wall
+        print(f"{workers} worker(s): {args.flights} closed-loop flights in {wall:.1f} s = "
+              f"{rates[workers]:.3f} flights/s")
+    eff = rates[2] / (2.0 * rates[1])
+    print(f"scaling efficiency rate(2) / (2 rate(1)) = {eff:.2f} "
+          f"(os.cpu_count() = {os.cpu_count()})")
+    return {"flights": args.flights, "flights_per_s": rates, "scaling_efficiency": eff}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="what", required=True)
+    u = sub.add_parser("update", help="closed-loop update time and failure fraction")
+    u.add_argument("--flights", type=int, default=40)
+    m = sub.add_parser("montecarlo", help="the 1,000-flight Monte Carlo of every law")
+    m.add_argument("--samples", type=int, default=1000)
+    m.add_argument("--workers", type=int, default=2)
+    m.add_argument("--seed", type=int, default=1)
+    m.add_argument("--laws", default="open-loop,stored,closed-loop")
+    m.add_argument("--out", default="bench-guidance")
+    st = sub.add_parser("stored", help="the stored table against its storage")
+    st.add_argument("--samples", type=int, default=200)
+    st.add_argument("--workers", type=int, default=2)
+    st.add_argument("--seed", type=int, default=1)
+    st.add_argument("--out", default="bench-guidance")
+    b = sub.add_parser("between", help="schedule or co-state feedback between re-plans")
+    b.add_argument("--flights", type=int, default=50)
+    t = sub.add_parser("throughput", help="flights per second on 1 and 2 workers")
+    t.add_argument("--flights", type=int, default=40)
+    for p in (u, m, st, b, t):
+        p.add_argument("--json", metavar="FILE", default=None, help="also write the figures")
+    args = ap.parse_args(argv)
+    result = {"update": bench_update, "montecarlo": bench_montecarlo, "stored": bench_stored,
+              "between": bench_between, "throughput": bench_throughput}[args.what](args)
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=1, default=float) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
