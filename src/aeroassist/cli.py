@@ -411,32 +411,23 @@ def _solve_arguments(parser: argparse.ArgumentParser) -> None:
                         help="lower bound on C_L (default: the config's, or unbounded)")
     parser.add_argument("--cl-max", metavar="X", type=finite_float, default=None,
                         help="upper bound on C_L (default: the config's, or unbounded)")
-    parser.add_argument("--method", choices=SOLVE_METHODS, default="collocation",
-                        help="indirect: collocation (default), shooting, multiple-shooting; or "
-                             "direct (collocation NLP with IPOPT)")
+    parser.add_argument("--method", choices=SOLVE_METHODS, default="auto",
+                        help="indirect: auto (default: multiple shooting, collocation if it "
+                             "fails), collocation, shooting, multiple-shooting; or direct "
+                             "(Radau collocation NLP with IPOPT; path limits)")
     parser.add_argument("--nodes", metavar="N", type=int, default=16,
                         help="multiple-shooting intervals (default 16)")
     parser.add_argument("--out", metavar="DIR", default="aeroassist-solve",
                         help="folder for solution.json (default ./aeroassist-solve)")
     add_json_option(parser)
-    _direct_cli_arguments(parser)
+    from .solvers.direct import add_direct_arguments
 
-
-def _direct_cli_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of the direct method (path limits); see aeroassist.solvers.direct."""
-    parser.add_argument("--qdot-max", metavar="X", type=positive_float, default=None,
-                        help="heating-rate limit, W/cm^2 (direct method)")
-    parser.add_argument("--load-max", metavar="X", type=positive_float, default=None,
-                        help="load-factor limit sqrt(L^2+D^2)/(m g0), g (direct method)")
-    parser.add_argument("--minimize-peak-qdot", action="store_true",
-                        help="find the lowest peak heating rate of any admissible pass "
-                             "(direct method)")
+    add_direct_arguments(parser)
 
 
 def problem_for_solve(args: argparse.Namespace) -> TransferProblem:
-    """The problem of ``aeroassist solve``: the config with --c2, --cl-min/max, limits applied."""
-    import dataclasses
-
+    """The problem of ``aeroassist solve``: the config with --c2 and --cl-min/max applied (the
+    path limits of the direct method are applied by ``direct_from_args``)."""
     problem = problem_from_args(args)
     if args.c2 is not None:
         problem = problem.with_weights(c2bar=args.c2)
@@ -444,14 +435,6 @@ def problem_for_solve(args: argparse.Namespace) -> TransferProblem:
         lo = args.cl_min if args.cl_min is not None else problem.vehicle.C_L_min
         hi = args.cl_max if args.cl_max is not None else problem.vehicle.C_L_max
         problem = problem.with_cl_bounds(lo, hi)
-    if getattr(args, "qdot_max", None) is not None or getattr(args, "load_max", None) is not None:
-        limits = dataclasses.replace(
-            problem.limits,
-            qdot_max_w_cm2=args.qdot_max if args.qdot_max is not None
-            else problem.limits.qdot_max_w_cm2,
-            load_max_g=args.load_max if args.load_max is not None else problem.limits.load_max_g,
-        )
-        problem = problem.replace(limits=limits)
     return problem
 
 
@@ -484,11 +467,15 @@ def solution_table(solution, title: str) -> Table:
                         ("exit_radius_error_km", "km"), ("dH_de_error", "relative")):
             if k in v:
                 t.row(k, f"{v[k]:.3g}", unit)
-    for c in solution.extra.get("constraints", []) or []:
-        t.section("Path constraints") if c is solution.extra["constraints"][0] else None
+    constraints = solution.extra.get("constraints") or []
+    if constraints:
+        t.section("Path constraints")
+    for c in constraints:
         ranges = ", ".join(f"[{a:.4f}, {b:.4f}]" for a, b in c.get("active_e_ranges", []))
-        t.row(f"{c['name']} <= {c['limit']:g} {c.get('unit', '')}",
-              f"max {c.get('max_value', float('nan')):.4g}", f"active on e in {ranges or 'none'}")
+        lower = c.get("sense") == "lower"
+        t.row(f"{c['name']} {'>=' if lower else '<='} {c['limit']:g} {c.get('unit', '')}",
+              f"{'min' if lower else 'max'} {c.get('max_value', float('nan')):.4g}",
+              f"active on e in {ranges or 'none'}")
     return t
 
 
@@ -496,17 +483,24 @@ def _solve(args: argparse.Namespace, out: TextIO) -> int:
     import pathlib
 
     from .solvers import solve
+    from .solvers.direct import direct_from_args, solve_direct
 
     problem = problem_for_solve(args)
     if args.nodes < 1:
         raise UserError(f"--nodes {args.nodes}: must be >= 1")
-    direct_only = args.qdot_max is not None or args.load_max is not None or args.minimize_peak_qdot
+    direct_opts = ("qdot_max", "load_max", "dynamic_pressure_max", "min_altitude", "direct_mesh",
+                   "direct_degree")
+    direct_only = any(getattr(args, k) is not None for k in direct_opts) or args.minimize_peak_qdot
     if direct_only and args.method != "direct":
-        raise UserError("--qdot-max, --load-max and --minimize-peak-qdot need --method direct")
+        raise UserError("--qdot-max, --load-max, --dynamic-pressure-max, --min-altitude, "
+                        "--minimize-peak-qdot, --direct-mesh and --direct-degree need "
+                        "--method direct (the indirect method has no path constraints)")
+    problem, direct_kw = direct_from_args(problem, args)
+    if args.method != "direct" and problem.limits.any:
+        raise UserError(f"{config_label(args)} sets path limits ([limits]); only --method direct "
+                        f"honours them")
     if args.method == "direct":
-        from .solvers.direct import solve_direct
-
-        solution = solve_direct(problem, minimize_peak_qdot=args.minimize_peak_qdot, throw=False)
+        solution = solve_direct(problem, throw=False, **direct_kw)
     else:
         solution = solve(problem, method=args.method, nodes=args.nodes, throw=False)
     folder = pathlib.Path(args.out)
@@ -514,7 +508,7 @@ def _solve(args: argparse.Namespace, out: TextIO) -> int:
     data = solution.to_json_dict()
     if not solution.success:  # never a plausible-looking trajectory from a failed solve
         for k in ("e", "t", "V", "gamma", "C_L", "p_V", "p_gamma", "altitude_km", "qdot_w_cm2",
-                  "load_g"):
+                  "load_g", "dynamic_pressure_kpa"):
             data[k] = []
     path = folder / "solution.json"
     path.write_text(json.dumps(_jsonable(data), indent=1, allow_nan=False) + "\n")
