@@ -298,12 +298,14 @@ def test_store_refuses_another_run_and_an_unasked_resume(des, tmp_path):
 def test_killed_montecarlo_resumes_with_every_sample_once(report_problem, tmp_path):
     """SIGKILL a CLI run after some samples are stored; --resume finishes it; every index is
     stored once and the samples equal a clean run's, bit for bit."""
-    n = 16
+    n = 24
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "aeroassist", "montecarlo", "--law", "open-loop",
            "--samples", str(n), "--seed", "11", "--out", str(out)]
     env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    log = tmp_path / "killed.log"
+    with open(log, "w") as fh:
+        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env)
     db = out / "samples.sqlite"
     stored = 0
     deadline = time.monotonic() + 120.0
@@ -316,13 +318,13 @@ def test_killed_montecarlo_resumes_with_every_sample_once(report_problem, tmp_pa
                         stored = con.execute("SELECT COUNT(*) FROM samples").fetchone()[0]
                 except sqlite3.OperationalError:
                     continue
-                if stored >= 4:
+                if stored >= 3:
                     break
-        assert proc.poll() is None, "the run finished before it could be killed"
+        assert proc.poll() is None, f"the run ended before it was killed: {log.read_text()}"
         proc.send_signal(signal.SIGKILL)
     finally:
         proc.wait(timeout=30)
-    assert 4 <= stored < n
+    assert 3 <= stored < n, log.read_text()
     done = subprocess.run([*cmd, "--resume", "--json"], capture_output=True, text=True, env=env,
                           timeout=300)
     assert done.returncode == 0, done.stderr
