@@ -157,7 +157,7 @@ class DispersionModel:
 
     def sample(self, rng: np.random.Generator) -> Dispersion:
         """One draw from ``rng`` (always the same number of draws, in the same order)."""
-        u = rng.uniform(-1.0, 1.0, 7)
+        u = rng.uniform(-1.0, 1.0, 7)  # u[6] is spare: a further error would not move the rest
         seed = int(rng.integers(0, 2**31 - 1))
         return Dispersion(
             density_bias=1.0 + self.density_bias * float(u[0]),
