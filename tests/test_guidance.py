@@ -304,8 +304,10 @@ def test_killed_montecarlo_resumes_with_every_sample_once(report_problem, tmp_pa
            "--samples", str(n), "--seed", "11", "--out", str(out)]
     env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
     log = tmp_path / "killed.log"
-    with open(log, "w") as fh:
-        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env)
+    with open(log, "w") as fh:  # at the lowest priority, so that a loaded machine cannot let
+        # the run finish before this process polls it
+        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env,
+                                preexec_fn=lambda: os.nice(19))
     db = out / "samples.sqlite"
     stored = 0
     deadline = time.monotonic() + 120.0
