@@ -12,14 +12,11 @@ resumed run -- loads it instead of solving again.
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
 import hashlib
 import io
 import math
 import os
 import pickle
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,6 +26,7 @@ from .. import __version__
 from ..models.atmosphere import PerturbedAtmosphere
 from ..orbits import exit_delta_v2, final_orbit_altitude
 from ..solvers import solve
+from ..solvers._core import quiet_failures
 from ..solvers.fast import CACHE_DIR
 
 #: Density biases of the default stored table (the dispersion parameter of the table).
@@ -174,31 +172,6 @@ def _table(problem, nominal, biases, points) -> StoredTable:
     return StoredTable(biases, grid, np.vstack(rows), peaks, costs)
 
 
-@contextlib.contextmanager
-def _quiet_c_stdout():
-    """Discard what C libraries print on the process's stdout meanwhile (CasADi dumps the
-    inputs of a failed trial integration inside the solvers' searches), flushing the C stdio
-    buffer before the descriptor is restored -- else the dump appears later, e.g. inside a
-    JSON document on stdout."""
-    try:
-        fd = sys.__stdout__.fileno()
-    except (AttributeError, ValueError, OSError):
-        yield
-        return
-    libc = ctypes.CDLL(None)
-    sys.__stdout__.flush()
-    libc.fflush(None)
-    saved = os.dup(fd)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), fd)
-            try:
-                yield
-            finally:
-                libc.fflush(None)
-                os.dup2(saved, fd)
-    finally:
-        os.close(saved)
 
 
 def design(problem, *, table_biases=None, table_points: int = DEFAULT_TABLE_POINTS,
@@ -246,7 +219,7 @@ def design(problem, *, table_biases=None, table_points: int = DEFAULT_TABLE_POIN
                 return d
         except (OSError, pickle.UnpicklingError, EOFError, AttributeError):
             pass
-    with _quiet_c_stdout():
+    with quiet_failures():
         nominal = solve(problem)
         table = None if tb is None else _table(problem, nominal, tb, int(table_points))
     d = _from_solution(nominal, problem, key, table)

@@ -49,6 +49,7 @@ def quiet_failures():
         yield
         return
     sys.__stdout__.flush()
+    _c_flush()
     saved = os.dup(fd)
     try:
         with open(os.devnull, "w") as null:
@@ -56,9 +57,20 @@ def quiet_failures():
             try:
                 yield
             finally:
+                _c_flush()  # C's stdio buffer holds the dump: flush it into /dev/null first
                 os.dup2(saved, fd)
     finally:
         os.close(saved)
+
+
+def _c_flush() -> None:
+    """fflush(NULL): flush every C stdio stream (CasADi prints through C++/C streams)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):  # no C library to call: nothing buffered we can reach
+        pass
 
 
 def default_scales(problem, Z=None) -> np.ndarray:

@@ -63,7 +63,8 @@ def solve(
             if throw:
                 raise
             return dataclasses.replace(exc.solution, solve_time_s=time.perf_counter() - started)
-        if isinstance(guess, Solution):  # continuation produced the target's solution already
+        if isinstance(guess, Solution) and guess.method != "direct":
+            # continuation produced the target's solution already
             if guess.method == method or method == "auto" or not guess.success:
                 guess = dataclasses.replace(guess, solve_time_s=time.perf_counter() - started)
                 return guess.raise_for_status() if throw else guess
@@ -127,11 +128,13 @@ def automatic_guess(problem, *, method: str = "auto"):
     """A starting point for ``problem`` that needs nothing from the user.
 
     Without control bounds: the structured co-state search (:mod:`.initial_guess`).  With bounds:
-    continuation from the same problem without bounds (whose solution is found by the search and
-    cached) with a budget of one failed step, then the search on the bounded problem itself, then
-    the continuation without budget.  Last resort: continuation from the
-    report's case with the same weights.  Returns a trajectory guess, or the continued Solution of
-    ``problem`` itself; raises :class:`SolveError` with NO_INITIAL_GUESS if nothing works.
+    the direct method's solution (states and co-states from the NLP multipliers; the bounded NLP
+    is well posed), then continuation from the same problem without bounds (whose solution is
+    found by the search and cached) with a budget of one failed step, then the search on the
+    bounded problem itself, then the continuation without budget.  Last resort: continuation from
+    the report's case with the same weights.  Returns a trajectory guess, or the continued
+    Solution of ``problem`` itself; raises :class:`SolveError` with NO_INITIAL_GUESS if nothing
+    works.
     """
     from ..problem import TransferProblem
     from .continuation import continue_to
@@ -143,9 +146,15 @@ def automatic_guess(problem, *, method: str = "auto"):
         if found:
             return found[0]
     else:
+        # The direct method (well posed with bounds) gives states and multiplier co-states from
+        # a generic start in a few seconds; then a cheap continuation from the cached unbounded
+        # solution, the search on the bounded problem, continuation without a failure budget.
+        from .direct import solve_direct
+
+        direct = solve_direct(problem, throw=False)
+        if direct.success:
+            return direct
         base = _base_solution(problem.with_cl_bounds(None, None))
-        # a cheap continuation first (often a few steps), then the search on the bounded problem,
-        # then continuation without a failure budget
         if base is not None:
             sol = continue_to(base, problem, method=final, max_failures=1, throw=False)
             if sol.status == Status.SUCCESS:
