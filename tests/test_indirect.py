@@ -72,8 +72,10 @@ def test_report_case_solves_with_no_guess_and_shows_section5_features(c2):
 def test_every_solution_is_verified_in_the_time_domain(c2):
     v = solved(c2).verification
     assert v["passed"]
-    assert abs(v["exit_V_error"]) <= 1e-5 and abs(v["exit_gamma_error"]) <= 1e-5
+    assert abs(v["exit_V_error"]) <= 1e-6 and abs(v["exit_gamma_error"]) <= 1e-6
     assert v["dH_de_error"] <= 1e-6
+    # the flown pass leaves the atmosphere at its top
+    assert abs(v["exit_radius_error_km"]) <= 1e-6
 
 
 def test_cost_sensitivity_to_c2_is_the_drag_integral():

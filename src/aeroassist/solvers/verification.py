@@ -29,8 +29,8 @@ from .result import Solution, Status, message_for
 class VerificationTolerances:
     """Limits on the time-domain re-integration errors and on the dH/de check."""
 
-    exit_V_km_s: float = 1e-5
-    exit_gamma_rad: float = 1e-5
+    exit_V_km_s: float = 1e-6
+    exit_gamma_rad: float = 1e-6
     dH_de_relative: float = 1e-6
 
 
