@@ -357,6 +357,9 @@ class Replanner:
         u = ca.Function("u", [m.e, m.z, P], [m.C_star])
         dt = ca.Function("dt", [m.e, m.z, P], [ca.substitute(m.energy.dt_de, m.C_L, m.C_star)])
         self._u_vm = u
+        # the running cost L of (32) at C* (virtual machine, not compiled: see :meth:`cost`)
+        self._L_vm = ca.Function("L", [m.e, m.z, P],
+                                 [ca.substitute(m.energy.cost, m.C_L, m.C_star)])
         za, zb = ca.SX.sym("za", 4), ca.SX.sym("zb", 4)
         ea, eb = ca.SX.sym("ea"), ca.SX.sym("eb")
         h = eb - ea
@@ -478,6 +481,23 @@ class Replanner:
         dt = h / 6.0 * (dtn[:-1] + 4.0 * dtm + dtn[1:])  # Simpson
         t = np.concatenate([[0.0], np.cumsum(dt)])
         return Plan(grid, np.array(Z, float), F, t, C_L.ravel(), np.asarray(params, float).copy())
+
+    def cost(self, plan: Plan) -> float:
+        """J (32) of a plan, from its ``e[0]`` to e2: Simpson's rule on its nodes and midpoints.
+
+        The midpoint states are the Hermite-Simpson scheme's own (the cubic Hermite interpolant
+        at the midpoint, as in the defects), so J has the scheme's 4th-order accuracy; its error
+        against the exact optimum is the discretisation error of the plan (benchmarks/README.md,
+        ``bench_resolve.py``).  Uses the plan's density parameters.
+        """
+        e = np.asarray(plan.e, float)
+        em = 0.5 * (e[:-1] + e[1:])
+        n = e.size
+        Z = np.hstack([np.asarray(plan.Z, float), plan.costates(em)])
+        L = np.asarray(self._L_vm(np.concatenate([e, em])[None, :], Z,
+                                  np.asarray(plan.params, float))).ravel()
+        L_n, L_m = L[:n], L[n:]
+        return float(np.sum(np.diff(e) / 6.0 * (L_n[:-1] + 4.0 * L_m + L_n[1:])))
 
     def initial_guess(self, grid, source, x0, exit: str = "exact") -> np.ndarray:
         """Z (4, N+1) on ``grid`` from a previous :class:`Plan` or a callable
