@@ -223,3 +223,64 @@ def test_no_initial_guess_fails_loudly_and_throws_only_when_asked(monkeypatch):
     assert not np.any(np.isfinite(sol.trajectory["V"]))
     with pytest.raises(SolveError):
         solve(problem)
+
+
+def _sweep_problem(beta: float, cd0: float):
+    import dataclasses
+
+    from aeroassist.models.atmosphere import ExponentialAtmosphere
+
+    p = TransferProblem.report_case(1.0)
+    return p.replace(atmosphere=ExponentialAtmosphere(7.769e10, beta, 127.0),
+                     vehicle=dataclasses.replace(p.vehicle, C_D0=cd0))
+
+
+@pytest.mark.slow
+def test_continuation_sweep_over_scale_height_and_drag_converges_on_a_coarse_grid():
+    """At c2bar = 1, scale heights 7.5 and 10 km (rho0 kept, eq. 24) x C_D0 0.03 and 0.08: every
+    point is solved by the necessary conditions (continuation from a solved neighbour, no direct
+    seed allowed) and its J equals the direct method's J at the same point (an independent
+    method, cold).  The fine grid, 5-10 km, with its iteration map and the points where no
+    solution exists, is benchmarks/bench_sweep.py."""
+    from aeroassist.solvers.direct import solve_direct
+    from aeroassist.solvers.sweep import sweep
+
+    res = sweep(solved(1.0), _sweep_problem, [7.5, 10.0], [0.03, 0.08], base_xy=(7.5, 0.05),
+                direct_fallback=False)
+    assert res.success.all(), [(p.x, p.y, p.message) for p in res.failures()]
+    for row in res.points:
+        for pt in row:
+            assert pt.source == "continuation" and pt.solution.verification["passed"]
+            d = solve_direct(_sweep_problem(pt.x, pt.y), throw=False)
+            assert d.success, d.message
+            assert pt.cost == pytest.approx(d.cost, rel=1e-7), (pt.x, pt.y)
+    J = res.grid("cost")
+    # more drag costs more; a larger scale height (denser above the pass) costs more here
+    assert np.all(J[:, 1] > J[:, 0]) and np.all(J[1] > J[0])
+
+
+def test_sweep_reports_a_point_without_solution_with_both_diagnoses(monkeypatch):
+    """Where continuation fails and the direct method finds nothing (here an exit speed of
+    9.9 km/s, out of reach with C_L in [-1, 1]), the point is a failure carrying the
+    continuation's and the direct method's messages; nothing is filled in."""
+    from aeroassist import BoundaryState
+    from aeroassist.solvers import continuation
+    from aeroassist.solvers import sweep as sweep_module
+
+    real = continuation.continue_to
+
+    def failing(start, target, **kw):
+        kw["max_steps"] = 0
+        return real(start, target, **kw)
+
+    def make(v_exit, _):
+        p = TransferProblem.report_case(1.0, cl_bounds=(-1.0, 1.0))
+        return p.replace(exit=BoundaryState(v_exit, 0.01))
+
+    monkeypatch.setattr(sweep_module, "continue_to", failing)
+    res = sweep_module.sweep(solved(1.0, (-1.0, 1.0)), make, [9.9], [0.0], base_xy=(8.0, 0.0))
+    (pt,), = res.points
+    assert not pt.success and pt.source == "failed" and pt.solution is None
+    assert math.isnan(pt.cost) and not res.success.any()
+    assert "continuation failed" in pt.message
+    assert pt.direct_status == "INFEASIBLE" and "9.9 km/s" in pt.direct_message

@@ -140,14 +140,52 @@ def interpolate_problem(start: TransferProblem, target: TransferProblem, w: floa
     )
 
 
-def _step(problem, guess, tol):
-    """One continuation step: multiple shooting (fast, exact Jacobian), collocation if it fails."""
+@dataclass(frozen=True)
+class _Guess:
+    """A guess trajectory ``Z = (V, gamma, p_V, p_gamma)`` at energies ``e``."""
+
+    e: np.ndarray
+    Z: np.ndarray
+
+
+#: Points of the secant predictor's trajectories (clustered like the solvers' grids).
+_PREDICTOR_POINTS = 2001
+
+
+def _on_unit_interval(solution: Solution, s: np.ndarray) -> np.ndarray:
+    """The solution's Z at the fractions ``s`` of its energy interval."""
+    tr = solution.trajectory
+    e = tr["e"]
+    s_sol = (e - e[0]) / (e[-1] - e[0])
+    return np.vstack([np.interp(s, s_sol, tr[k]) for k in ("V", "gamma", "p_V", "p_gamma")])
+
+
+def _secant_guess(previous: Solution, w_previous: float, current: Solution, w: float,
+                  w_try: float, problem) -> _Guess:
+    """Linear extrapolation in the homotopy parameter of the last two solutions, at the same
+    fractions of the energy interval, onto ``problem``'s interval."""
+    from ._core import clustered_grid
+
+    s = clustered_grid(_PREDICTOR_POINTS)
+    a = (w_try - w) / (w - w_previous)
+    Z0, Z1 = _on_unit_interval(previous, s), _on_unit_interval(current, s)
+    Z = Z1 + a * (Z1 - Z0)
+    Z[0] = np.maximum(Z[0], 1e-3)
+    return _Guess(problem.e1 + (problem.e2 - problem.e1) * s, Z)
+
+
+def _step(problem, guess, tol, fallback: bool = True):
+    """One continuation step: multiple shooting (fast, exact Jacobian), collocation if it fails
+    (unless ``fallback`` is false: a predicted guess that fails is retried from the last
+    solution)."""
     # a good step converges quadratically in a few iterations: fail fast otherwise
     trial = solve_multiple_shooting(problem, guess, nodes=16, tol=1e-8, max_iter=6, verify=False,
                                     throw=False)
-    if trial.status != Status.SUCCESS:
+    if trial.status != Status.SUCCESS and fallback:
+        shooting_nit = trial.nit
         trial = solve_collocation(problem, guess, tol=tol, max_nodes=2000, verify=False,
                                   throw=False)
+        trial = dataclasses.replace(trial, nit=trial.nit + shooting_nit)
     return trial
 
 
@@ -175,15 +213,29 @@ def continue_to(
     bounds = _bounds_path(solution, target)
     start = solution.problem
     w, step, current = 0.0, float(initial_step), solution
-    path, nsteps, failures = [0.0], 0, 0
+    previous, w_previous = None, None
+    path, nsteps, failures, predicted, iterations = [0.0], 0, 0, 0, 0
     while w < 1.0:
         if nsteps >= max_steps:
             break
         nsteps += 1
         w_try = min(1.0, w + step)
         prob = interpolate_problem(start, target, w_try, bounds)
-        trial = _step(prob, current, tol)
+        trial = None
+        if previous is not None:
+            # secant predictor: extrapolate the last two solutions to w_try
+            guess = _secant_guess(previous, w_previous, current, w, w_try, prob)
+            trial = _step(prob, guess, tol, fallback=False)
+            iterations += trial.nit
+            if trial.status == Status.SUCCESS:
+                predicted += 1
+            else:
+                trial = None
+        if trial is None:
+            trial = _step(prob, current, tol)
+            iterations += trial.nit
         if trial.status == Status.SUCCESS:
+            previous, w_previous = current, w
             w, current = w_try, trial
             path.append(w)
             step = min(2.0 * step, 1.0)
@@ -198,13 +250,16 @@ def continue_to(
             current, success=False, status=Status.CONTINUATION_FAILED,
             message=message_for(Status.CONTINUATION_FAILED, detail), method="continuation",
             solve_time_s=time.perf_counter() - started,
-            extra={**current.extra, "continuation": {"path": path, "steps": nsteps}},
+            extra={**current.extra, "continuation": {"path": path, "steps": nsteps,
+                                                     "failed_steps": failures,
+                                                     "iterations": iterations}},
         )
         if throw:
             failed.raise_for_status()
         return failed
     final = solve(target, method=method, guess=current, throw=False, **final_options)
     info = {"path": path, "steps": nsteps, "failed_steps": failures,
+            "predicted_steps": predicted, "iterations": iterations + final.nit,
             "time_s": time.perf_counter() - started}
     final = dataclasses.replace(final, extra={**final.extra, "continuation": info})
     return final.raise_for_status() if throw else final

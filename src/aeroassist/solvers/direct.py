@@ -416,8 +416,11 @@ class _BlockNLP:
 _HODOGRAPH, _LIFT = "hodograph", "lift"
 #: half-width of the per-point C_L trust region of the lift-form polish
 _POLISH_STEP = 0.05
-#: scaled miss of the exit state above which the reachability problem declares infeasibility
-_REACH_TOL = 1e-6
+#: scaled miss of the exit state above which the reachability problem declares infeasibility.
+#: The reachability NLP is solved on a coarse mesh (30 intervals), whose discretisation error in
+#: the exit state is ~1e-5 (measured: at beta = 5 km, C_D0 = 0.03 it reaches 8.00001 km/s at
+#: 0.01 rad), so a smaller miss decides nothing: the NLP is then restarted from that pass.
+_REACH_TOL = 1e-3
 #: weight of J / J_ref in the min-max objective (s + w J / J_ref), and its continuation to the
 #: lowest peak (see _DirectSolve._lowest_peak)
 _MINMAX_J_WEIGHT = 1e-2

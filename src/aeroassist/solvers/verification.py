@@ -54,6 +54,9 @@ class CostateTrajectory:
         self.e = e[keep]
         self.Z = np.asarray(Z, dtype=float)[:, keep]
         dZ = self.model.evaluate(self.model.rhs, self.e, self.Z)
+        if not np.all(np.isfinite(dZ)):
+            raise ValueError("CostateTrajectory: the state/co-state rates are not finite at "
+                             "every sample (the samples leave the model's domain)")
         self._spline = CubicHermiteSpline(self.e, self.Z, dZ, axis=1)
 
     def __call__(self, e) -> np.ndarray:
@@ -154,7 +157,15 @@ def assemble(
         ok, status = False, Status.DEGENERATE_CONTROL
         detail = f"max |C_L| = {np.max(np.abs(C_L)):.3g}"
     if finite:
-        ct = CostateTrajectory(problem, e, Z)
+        try:
+            ct = CostateTrajectory(problem, e, Z)
+        except ValueError:  # the right-hand side is not finite somewhere on the samples
+            ct = None
+            finite = False
+            if ok:
+                ok, status = False, Status.INTEGRATION_FAILED
+                detail = "the solution's samples leave the model's domain (non-finite rates)"
+    if finite:
         extra["costate_of_e"] = ct
         extra["control_of_e"] = _Schedule(ct)
         if verify and ok:
