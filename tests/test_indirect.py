@@ -19,6 +19,7 @@ import pytest
 from aeroassist import TransferProblem
 from aeroassist.solvers import (
     SolveError,
+    SolverError,
     Status,
     solve,
     solve_collocation,
@@ -148,9 +149,11 @@ def test_a_failed_solve_says_so_and_raises():
     assert not bad.success
     assert bad.status != Status.SUCCESS
     assert bad.message and bad.nit <= 3
-    with pytest.raises(SolveError) as info:
+    with pytest.raises(SolverError) as info:
         solve_shooting(problem, np.array([1.0, 1.0]), max_iter=3)
-    assert info.value.solution.status == bad.status
+    assert info.value.solution.status == bad.status == info.value.status
+    assert info.value.residuals == bad.residuals
+    assert bad.message in str(info.value) and "residuals" in str(info.value)
 
 
 def test_verification_rejects_a_trajectory_that_misses_the_exit():

@@ -5,7 +5,7 @@ from .api import METHODS, automatic_guess, solve
 from .collocation import Collocation, solve_collocation
 from .continuation import continue_to, interpolate_problem
 from .multiple_shooting import MultipleShooting, solve_multiple_shooting
-from .result import MESSAGES, Solution, SolveError, Status
+from .result import MESSAGES, Solution, SolveError, SolverError, Status
 from .shooting import Shooting, solve_shooting
 
 __all__ = [
@@ -16,6 +16,7 @@ __all__ = [
     "Shooting",
     "Solution",
     "SolveError",
+    "SolverError",
     "Status",
     "automatic_guess",
     "continue_to",

@@ -58,11 +58,16 @@ class SolveError(RuntimeError):
 
     def __init__(self, solution: Solution) -> None:
         self.solution = solution
+        self.status = solution.status
+        self.residuals = dict(solution.residuals)
         super().__init__(
             f"{solution.method}: {solution.message}; residuals {solution.residuals_text()}, "
             f"{solution.nit} iterations"
         )
 
+
+#: The name the issues use for it.
+SolverError = SolveError
 
 #: Trajectory arrays every Solution carries (equal length, sampled at ``e``).
 TRAJECTORY_KEYS = ("e", "t", "V", "gamma", "C_L", "p_V", "p_gamma", "altitude_km", "qdot_w_cm2",
