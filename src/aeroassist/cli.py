@@ -25,6 +25,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from . import __version__
+from ._json import jsonable
 from .config import ConfigError, load_problem, problem_to_mapping
 from .constants import DEG
 from .problem import TransferProblem
@@ -124,7 +125,7 @@ def add_json_option(parser: argparse.ArgumentParser) -> None:
 def emit(args: argparse.Namespace, out: TextIO, data: dict[str, Any], table: Table) -> None:
     """Write ``data`` as JSON (with ``--json``) or ``table`` as text to ``out``."""
     if getattr(args, "json", False):
-        out.write(json.dumps(_jsonable(data), indent=2, allow_nan=False) + "\n")
+        out.write(json.dumps(jsonable(data), indent=2, allow_nan=False) + "\n")
     else:
         out.write(table.render())
 
@@ -179,22 +180,6 @@ class Table:
 
 def _f(x: float, digits: int = 4) -> str:
     return "nan" if not math.isfinite(x) else f"{x:.{digits}f}"
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return [_jsonable(v) for v in x.tolist()]
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    return x
 
 
 # -- aeroassist orbit --------------------------------------------------------------------------
@@ -511,12 +496,12 @@ def _solve(args: argparse.Namespace, out: TextIO) -> int:
                   "load_g", "dynamic_pressure_kpa"):
             data[k] = []
     path = folder / "solution.json"
-    path.write_text(json.dumps(_jsonable(data), indent=1, allow_nan=False) + "\n")
+    path.write_text(json.dumps(jsonable(data), indent=1, allow_nan=False) + "\n")
     bounds = problem.cl_bounds
     label = (f"{args.method}, c2bar = {problem.cost.c2bar:g}, C_L "
              + ("unbounded" if bounds is None else f"in [{bounds[0]:g}, {bounds[1]:g}]"))
     if args.json:
-        out.write(json.dumps(_jsonable(solution.summary() | {"message": solution.message,
+        out.write(json.dumps(jsonable(solution.summary() | {"message": solution.message,
                                                              "solution_json": str(path)}),
                              indent=2, allow_nan=False) + "\n")
     else:
@@ -794,7 +779,7 @@ def _study(args: argparse.Namespace, out: TextIO) -> int:
         summary["files"] = {"folder": str(folder), "report": str(files.report),
                             "summary": str(files.summary), "csv": [str(p) for p in files.csvs],
                             "figures": [str(p) for p in files.figures]}
-        out.write(json.dumps(_jsonable(summary), indent=1, allow_nan=False) + "\n")
+        out.write(json.dumps(jsonable(summary), indent=1, allow_nan=False) + "\n")
     else:
         out.write(_study_table(result))
         out.write(f"\nwrote {files.report}, {files.summary}, {len(files.csvs)} CSV files and "
@@ -979,7 +964,7 @@ def _guide(args: argparse.Namespace, out: TextIO) -> int:
         full = dict(data, updates=[u.as_dict() for u in result.updates],
                     trajectory={k: np.asarray(v).tolist() for k, v in result.trajectory.items()})
         path = folder / "flight.json"
-        path.write_text(json.dumps(_jsonable(full), indent=1, allow_nan=False) + "\n")
+        path.write_text(json.dumps(jsonable(full), indent=1, allow_nan=False) + "\n")
         data["flight_json"] = str(path)
     meaning = {"exit": "left the atmosphere", "skip": "left the atmosphere too fast (skip-out)",
                "impact": "fell below the floor altitude", "timeout": "still in the atmosphere",
@@ -1161,7 +1146,7 @@ def _montecarlo(args: argparse.Namespace, out: TextIO) -> int:
         (folder / "index.html").write_text(montecarlo_html(stats, embedded))
         files["html"] = folder / "index.html"
     stats["files"] = {k: str(v) for k, v in files.items()}
-    files["montecarlo_json"].write_text(json.dumps(_jsonable(stats), indent=1,
+    files["montecarlo_json"].write_text(json.dumps(jsonable(stats), indent=1,
                                                    allow_nan=False) + "\n")
     g = stats["guidance_updates"]
     t = Table()

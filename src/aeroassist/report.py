@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from . import plots
+from ._json import jsonable
 from .study import GROUPS, NUMBER_FIELDS, CaseResult, StudyResult, study_summary
 
 __all__ = [
@@ -784,7 +785,7 @@ def write_study(
         "csv": [str(p.relative_to(folder)) for p in csvs],
         "figures": [str(p.relative_to(folder)) for p in figures],
     }
-    summary_text = json.dumps(_jsonable(summary), indent=1, allow_nan=False) + "\n"
+    summary_text = json.dumps(jsonable(summary), indent=1, allow_nan=False) + "\n"
     summary_path = folder / "summary.json"
     summary_path.write_text(summary_text)
     # the HTML from exactly what summary.json holds (parsed back: same floats, same Nones)
@@ -794,21 +795,3 @@ def write_study(
                       csvs=tuple(csvs), figures=tuple(figures))
 
 
-def _jsonable(x: Any) -> Any:
-    if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        return _jsonable(dataclasses.asdict(x))
-    if isinstance(x, Mapping):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return [_jsonable(v) for v in x.tolist()]
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    if x is None or isinstance(x, str):
-        return x
-    return str(x)
