@@ -25,6 +25,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from . import __version__
+from ._argtypes import finite_float, positive_float
 from ._json import jsonable
 from .config import ConfigError, load_problem, problem_to_mapping
 from .constants import DEG
@@ -128,25 +129,6 @@ def emit(args: argparse.Namespace, out: TextIO, data: dict[str, Any], table: Tab
         out.write(json.dumps(jsonable(data), indent=2, allow_nan=False) + "\n")
     else:
         out.write(table.render())
-
-
-def finite_float(text: str) -> float:
-    """argparse type: a finite real number."""
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(x):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
-    return x
-
-
-def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    x = finite_float(text)
-    if not x > 0.0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
-    return x
 
 
 class Table:
@@ -385,7 +367,7 @@ register(Command(
 
 
 # -- aeroassist solve --------------------------------------------------------------------------
-SOLVE_METHODS = ("collocation", "shooting", "multiple-shooting", "direct")
+SOLVE_METHODS = ("auto", "collocation", "shooting", "multiple-shooting", "direct")
 
 
 def _solve_arguments(parser: argparse.ArgumentParser) -> None:

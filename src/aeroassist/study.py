@@ -1038,8 +1038,8 @@ class _CaseRun:
             self.tell("direct", f"direct collocation (IPOPT), {label}")
             sol = self.attempt("direct", name, label,
                                lambda g=g: _run_direct(self.problem, self.case, g))
-            if sol is not None or self.direct is None:
-                self.direct = sol if sol is not None else self.direct
+            if sol is not None:
+                self.direct = sol
 
     def direct_time_method(self) -> None:
         fn = self.runner.direct_time

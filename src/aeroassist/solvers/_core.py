@@ -17,7 +17,6 @@ import contextlib
 import functools
 import os
 import sys
-from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -91,9 +90,8 @@ def default_scales(problem, Z=None) -> np.ndarray:
 class ScaledSystem:
     """The scaled TPBVP of one problem with given scales, with compiled CasADi functions.
 
-    Functions (CasADi, all of ``(s, zt)``):
-    ``f`` -> dzt/ds (4);  ``fq`` -> (dzt/ds, dJ/ds, dt/ds) (6);  ``fj`` -> d(dzt/ds)/dzt (4x4);
-    ``control`` -> C_L.
+    Functions (CasADi, both of ``(s, zt)``): ``fq`` -> (dzt/ds, dJ/ds, dt/ds) (6);
+    ``fj`` -> d(dzt/ds)/dzt (4x4).
     """
 
     def __init__(self, problem, scales) -> None:
@@ -111,10 +109,8 @@ class ScaledSystem:
         f = De * self.model.rhs(e, z) / D
         q = De * self.model.quad(e, z)
         self.s, self.zt = s, zt
-        self.f = ca.Function("f", [s, zt], [f])
         self.fq = ca.Function("fq", [s, zt], [ca.vertcat(f, q)])
         self.fj = ca.Function("fj", [s, zt], [ca.jacobian(f, zt)])
-        self.control = ca.Function("u", [s, zt], [self.model.control(e, z)])
         entry, exit_ = problem.entry, problem.exit
         self.target_start = np.array([entry.speed_km_s, entry.gamma_rad]) / self.D[:2]
         self.target_end = np.array([exit_.speed_km_s, exit_.gamma_rad]) / self.D[:2]
@@ -153,16 +149,26 @@ class ScaledSystem:
         return ca.Function("interval_sens", [za, abm],
                            [xf[:4], out["qf"], ca.reshape(xf[4:], 4, 4)])
 
-    def grid_integrator(self, n: int) -> ca.Function:
-        """Integrate over [0, 1]; output zt and the quadratures at ``n`` clustered grid points."""
-        cache = self.__dict__.setdefault("_grid_integrators", {})
-        if n in cache:
-            return cache[n]
-        grid = clustered_grid(n)
-        dae = {"x": self.zt, "t": self.s, "ode": self._ode, "quad": self._q}
-        opts = {"abstol": ATOL, "reltol": RTOL, "max_num_steps": MAX_STEPS, **QUIET}
-        cache[n] = ca.integrator("grid", "cvodes", dae, 0.0, grid[1:].tolist(), opts)
-        return cache[n]
+    def dense(self, zt_a, s_a: float, s_b: float, n: int):
+        """Integrate from ``zt_a`` over [s_a, s_b] and sample at ``n`` points of that interval,
+        clustered at both ends: returns ``e`` (n,), ``Z`` (4, n) unscaled, and the quadratures
+        J, t (n,) from s_a.  The integrator for each ``n`` is built once per system."""
+        cache = self.__dict__.setdefault("_dense_integrators", {})
+        u = clustered_grid(n)
+        if n not in cache:
+            tau = ca.SX.sym("tau")
+            ab = ca.SX.sym("ab", 2)
+            ds = ab[1] - ab[0]
+            sub = ab[0] + ds * tau
+            dae = {"x": self.zt, "p": ab, "t": tau,
+                   "ode": ds * ca.substitute(self._ode, self.s, sub),
+                   "quad": ds * ca.substitute(self._q, self.s, sub)}
+            opts = {"abstol": ATOL, "reltol": RTOL, "max_num_steps": MAX_STEPS, **QUIET}
+            cache[n] = ca.integrator("dense", "cvodes", dae, 0.0, u[1:].tolist(), opts)
+        out = cache[n](x0=zt_a, p=[s_a, s_b])
+        Zt = np.hstack([np.asarray(zt_a, dtype=float).reshape(4, 1), np.asarray(out["xf"])])
+        Q = np.hstack([np.zeros((2, 1)), np.asarray(out["qf"])])
+        return self.e_of_s(s_a + (s_b - s_a) * u), Zt * self.D[:, None], Q[0], Q[1]
 
     @functools.cached_property
     def endpoint_integrator(self) -> ca.Function:
@@ -198,20 +204,3 @@ def clustered_grid(n: int, *, strength: float = 1.0) -> np.ndarray:
     u = np.linspace(0.0, 1.0, n)
     c = 0.5 * (1.0 - np.cos(np.pi * u))
     return (1.0 - strength) * u + strength * c
-
-
-@dataclass(frozen=True)
-class DenseSolution:
-    """A solution of the TPBVP sampled on a grid: ``e`` (n,), ``Z`` (4, n), quadratures J, t."""
-
-    e: np.ndarray
-    Z: np.ndarray
-    J: np.ndarray
-    t: np.ndarray
-
-    def interpolator(self):
-        """Piecewise-cubic (Hermite through the ODE) interpolant z(e) is built by the solvers;
-        this fallback is a monotone cubic in each component."""
-        from scipy.interpolate import PchipInterpolator
-
-        return PchipInterpolator(self.e, self.Z, axis=1)

@@ -5,9 +5,11 @@ from __future__ import annotations
 import dataclasses
 import time
 
+import numpy as np
+
 from .collocation import solve_collocation
 from .multiple_shooting import solve_multiple_shooting
-from .result import Solution, SolveError, Status, message_for
+from .result import TRAJECTORY_KEYS, Solution, SolveError, Status, message_for
 from .shooting import solve_shooting
 
 METHODS = ("auto", "shooting", "multiple-shooting", "collocation")
@@ -177,16 +179,12 @@ def automatic_guess(problem, *, method: str = "auto"):
 
 
 def _no_guess(problem, method):
-    import numpy as np
-
     nan2 = np.full(2, np.nan)
     return Solution(
         success=False, status=Status.NO_INITIAL_GUESS,
         message=message_for(Status.NO_INITIAL_GUESS,
                             "the co-state search and continuation from related problems failed"),
         method=method, nit=0, nfev=0, residuals={}, cost=float("nan"),
-        trajectory={k: nan2 for k in ("e", "t", "V", "gamma", "C_L", "p_V", "p_gamma",
-                                      "altitude_km", "qdot_w_cm2", "load_g",
-                                      "dynamic_pressure_kpa")},
+        trajectory=dict.fromkeys(TRAJECTORY_KEYS, nan2),
         verification={}, problem=problem,
     )

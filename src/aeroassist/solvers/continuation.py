@@ -22,7 +22,7 @@ import numpy as np
 
 from ..models.atmosphere import Atmosphere, ExponentialAtmosphere
 from ..problem import BoundaryState, CostWeights, TransferProblem
-from .collocation import solve_collocation
+from .collocation import _guess_arrays, solve_collocation
 from .multiple_shooting import solve_multiple_shooting
 from .result import Solution, Status, message_for
 
@@ -152,23 +152,13 @@ class _Guess:
 _PREDICTOR_POINTS = 2001
 
 
-def _on_unit_interval(solution: Solution, s: np.ndarray) -> np.ndarray:
-    """The solution's Z at the fractions ``s`` of its energy interval."""
-    tr = solution.trajectory
-    e = tr["e"]
-    s_sol = (e - e[0]) / (e[-1] - e[0])
-    return np.vstack([np.interp(s, s_sol, tr[k]) for k in ("V", "gamma", "p_V", "p_gamma")])
-
-
 def _secant_guess(previous: Solution, w_previous: float, current: Solution, w: float,
                   w_try: float, problem) -> _Guess:
-    """Linear extrapolation in the homotopy parameter of the last two solutions, at the same
-    fractions of the energy interval, onto ``problem``'s interval."""
-    from ._core import clustered_grid
-
-    s = clustered_grid(_PREDICTOR_POINTS)
+    """Linear extrapolation in the homotopy parameter of the last two solutions, each mapped
+    onto ``problem``'s energy interval as any guess is (:func:`collocation._guess_arrays`)."""
+    s, Z0 = _guess_arrays(previous, problem, _PREDICTOR_POINTS)
+    _, Z1 = _guess_arrays(current, problem, _PREDICTOR_POINTS)
     a = (w_try - w) / (w - w_previous)
-    Z0, Z1 = _on_unit_interval(previous, s), _on_unit_interval(current, s)
     Z = Z1 + a * (Z1 - Z0)
     Z[0] = np.maximum(Z[0], 1e-3)
     return _Guess(problem.e1 + (problem.e2 - problem.e1) * s, Z)
@@ -198,6 +188,7 @@ def continue_to(
     min_step: float = 1.0 / 512,
     max_steps: int = 200,
     max_failures: int | None = None,
+    predictor: bool = True,
     tol: float = 1e-6,
     throw: bool = True,
     **final_options,
@@ -206,6 +197,8 @@ def continue_to(
 
     ``extra["continuation"]`` records the path: the accepted homotopy parameters and step count.
     ``max_failures`` gives up after that many failed steps (a cheap first attempt).
+    ``predictor`` (default) starts each step from the secant extrapolation of the last two
+    solutions, and from the last solution if that fails; without it, from the last solution.
     """
     from .api import solve
 
@@ -222,7 +215,7 @@ def continue_to(
         w_try = min(1.0, w + step)
         prob = interpolate_problem(start, target, w_try, bounds)
         trial = None
-        if previous is not None:
+        if predictor and previous is not None:
             # secant predictor: extrapolate the last two solutions to w_try
             guess = _secant_guess(previous, w_previous, current, w, w_try, prob)
             trial = _step(prob, guess, tol, fallback=False)

@@ -92,15 +92,18 @@ import dataclasses
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from .._argtypes import count, nonnegative_float, positive_float
 from ..dynamics.energy_domain import energy_model
 from ..dynamics.time_domain import simulate
+from ._core import clustered_grid
 from .result import Solution, SolveError, Status, message_for
+from .verification import VerificationTolerances
 
 __all__ = [
     "CollocationSchedule",
@@ -117,17 +120,9 @@ __all__ = [
 # =============================================================================================
 # Options
 # =============================================================================================
-@dataclass(frozen=True, slots=True)
-class VerificationTolerances:
-    """Limits on the time-domain re-integration of the found C_L(e).
-
-    ``exit_V_km_s`` and ``exit_gamma_rad`` bound the miss of the exit state; ``path_relative``
-    bounds the relative violation of each path limit along the re-integration (0.5 %).
-    """
-
-    exit_V_km_s: float = 2e-5
-    exit_gamma_rad: float = 2e-5
-    path_relative: float = 5e-3
+#: The direct method's verification limits: its C_L(e) is a Radau polynomial flown by
+#: interpolation, so the exit is met to ~1e-7-1e-5 rather than the indirect method's 1e-8.
+DIRECT_TOLERANCES = VerificationTolerances(exit_V_km_s=2e-5, exit_gamma_rad=2e-5)
 
 
 @dataclass(frozen=True, slots=True)
@@ -186,7 +181,7 @@ class Direct:
     max_iter: int = 3000
     polish: bool = True
     verify: bool = True
-    tolerances: VerificationTolerances = field(default_factory=VerificationTolerances)
+    tolerances: VerificationTolerances = DIRECT_TOLERANCES
     ipopt_options: tuple[tuple[str, Any], ...] = ()
 
     name = "direct"
@@ -318,8 +313,7 @@ class _Radau:
 
 def clustered_mesh(n: int) -> np.ndarray:
     """``n`` intervals on [0, 1] clustered at both ends (cosine spacing blended with uniform)."""
-    s = np.linspace(0.0, 1.0, int(n) + 1)
-    return 0.25 * s + 0.75 * 0.5 * (1.0 - np.cos(np.pi * s))
+    return clustered_grid(int(n) + 1, strength=0.75)
 
 
 # =============================================================================================
@@ -853,15 +847,13 @@ class _DirectSolve:
         o = {"print_level": 0, "sb": "yes", "tol": self.o.ipopt_tol, "max_iter": self.o.max_iter,
              "acceptable_tol": 1e-7, "acceptable_iter": 10, "mu_strategy": "adaptive",
              "bound_relax_factor": 1e-10}
-        if mode == "warm":  # a refined mesh, from the interpolated solution and co-states
+        # "warm": a refined mesh, from the interpolated solution and co-states; "continue": the
+        # same NLP with a changed parameter, from its solution
+        if mode in ("warm", "continue"):
             o.update(mu_init=1e-6, warm_start_init_point="yes", warm_start_bound_push=1e-8,
                      warm_start_mult_bound_push=1e-8, warm_start_slack_bound_push=1e-8)
-        elif mode == "continue":  # the same NLP with a changed parameter, from its solution
-            o.update(mu_init=1e-6, warm_start_init_point="yes", warm_start_bound_push=1e-8,
-                     warm_start_mult_bound_push=1e-8, warm_start_slack_bound_push=1e-8)
-        elif mode == "start":
-            o.update(max_iter=min(500, self.o.max_iter))
-        elif mode == "limited":  # a feasible constrained start converges in < 200 iterations
+        # "limited": a feasible constrained start converges in < 200 iterations
+        elif mode in ("start", "limited"):
             o.update(max_iter=min(500, self.o.max_iter))
         elif mode == "polish":
             o.update(mu_strategy="monotone", mu_init=1e-9, warm_start_init_point="yes",
@@ -1411,7 +1403,7 @@ class CollocationSchedule:
 
 
 def verify_schedule(problem, sched, flight_time_s: float,
-                    tolerances: VerificationTolerances = VerificationTolerances()) -> dict:
+                    tolerances: VerificationTolerances = DIRECT_TOLERANCES) -> dict:
     """Fly ``sched`` = C_L(e) in the time domain (planar (7)-(9), from the entry state) and
     measure the exit misses and the path limits of ``problem`` along the flight.
 
@@ -1618,36 +1610,6 @@ def _assemble(run: _DirectSolve, res: _NLPResult, hodograph: _NLPResult, mesh_ok
 # =============================================================================================
 # Command-line options (the CLI owns argv; these only declare and read the direct method's)
 # =============================================================================================
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number > 0")
-    return v
-
-
-def _nonnegative(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number >= 0")
-    return v
-
-
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 1")
-    return v
-
-
 def add_direct_arguments(parser: argparse.ArgumentParser) -> None:
     """Declare the direct method's options on ``parser`` (``aeroassist solve``).
 
@@ -1656,19 +1618,19 @@ def add_direct_arguments(parser: argparse.ArgumentParser) -> None:
     problem; ``--direct-mesh`` and ``--direct-degree`` set the initial mesh.
     """
     g = parser.add_argument_group("direct method (--method direct)")
-    g.add_argument("--qdot-max", metavar="X", type=_positive, default=None,
+    g.add_argument("--qdot-max", metavar="X", type=positive_float, default=None,
                    help="heating-rate limit Qdot <= X, W/cm^2")
-    g.add_argument("--load-max", metavar="X", type=_positive, default=None,
+    g.add_argument("--load-max", metavar="X", type=positive_float, default=None,
                    help="load-factor limit sqrt(L^2 + D^2)/(m g0) <= X, g (g0 = 9.80665 m/s^2)")
-    g.add_argument("--dynamic-pressure-max", metavar="X", type=_positive, default=None,
+    g.add_argument("--dynamic-pressure-max", metavar="X", type=positive_float, default=None,
                    help="dynamic-pressure limit, kPa")
-    g.add_argument("--min-altitude", metavar="X", type=_nonnegative, default=None,
+    g.add_argument("--min-altitude", metavar="X", type=nonnegative_float, default=None,
                    help="lowest admissible altitude, km")
     g.add_argument("--minimize-peak-qdot", action="store_true",
                    help="find the lowest peak heating rate of any admissible pass (min-max)")
-    g.add_argument("--direct-mesh", metavar="N", type=_count, default=None,
+    g.add_argument("--direct-mesh", metavar="N", type=count, default=None,
                    help="initial mesh intervals of the direct method (default 30)")
-    g.add_argument("--direct-degree", metavar="D", type=_count, default=None,
+    g.add_argument("--direct-degree", metavar="D", type=count, default=None,
                    help="Radau points per interval (default 5)")
 
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -35,6 +35,7 @@ from ..dynamics.time_domain import planar_rates, simulate
 from .direct import (
     _ACTIVE_CL,
     _IPOPT_STATUS,
+    DIRECT_TOLERANCES,
     CollocationSchedule,
     VerificationTolerances,
     _BlockNLP,
@@ -84,7 +85,7 @@ class DirectTime:
     cl_trust: float = 3.0
     ipopt_tol: float = 1e-10
     verify: bool = True
-    tolerances: VerificationTolerances = field(default_factory=VerificationTolerances)
+    tolerances: VerificationTolerances = DIRECT_TOLERANCES
 
     name = "direct-time"
 
@@ -130,8 +131,10 @@ def solve_direct_time(problem, initial_guess: Solution | None = None, *, throw: 
         from .direct import solve_direct
 
         initial_guess = solve_direct(problem, verify=False, throw=False)
-        if not initial_guess.status == Status.SUCCESS:
-            initial_guess = solve_direct(problem, throw=True)
+        if initial_guess.status != Status.SUCCESS:
+            # verification can only turn a success into a failure: this is the verified
+            # solve's failure too
+            raise SolveError(initial_guess)
     return DirectTime(**options).solve(problem, initial_guess, throw=throw)
 
 

@@ -169,8 +169,7 @@ def solve_multiple_shooting(
         J0 = t0 = 0.0
         per = max(16, 2 * grid // N)
         for k in range(N):
-            sub = scaled_system(problem, tuple(D))
-            ek, Zk, Jk, tk = _interval_dense(sub, Z[:, k], s_nodes[k], s_nodes[k + 1], per)
+            ek, Zk, Jk, tk = sys.dense(Z[:, k], s_nodes[k], s_nodes[k + 1], per)
             sl = slice(0, None) if k == 0 else slice(1, None)
             e_all.append(ek[sl])
             Z_all.append(Zk[:, sl])
@@ -195,32 +194,3 @@ def solve_multiple_shooting(
         started=started, verify=verify, extra={"nodes": N, "node_e": sys.e_of_s(s_nodes)},
     )
     return sol.raise_for_status() if throw else sol
-
-
-def _interval_dense(sys, zt_a, s_a, s_b, n):
-    """Integrate the scaled system on [s_a, s_b] from zt_a with n output samples."""
-    import casadi as ca
-
-    from ._core import ATOL, MAX_STEPS, QUIET, RTOL
-
-    key = ("dense", n)
-    cache = sys.__dict__.setdefault("_interval_dense_cache", {})
-    if key not in cache:
-        tau = ca.SX.sym("tau")
-        ab = ca.SX.sym("ab", 2)
-        ds = ab[1] - ab[0]
-        sub = ab[0] + ds * tau
-        ode = ds * ca.substitute(sys._ode, sys.s, sub)
-        quad = ds * ca.substitute(sys._q, sys.s, sub)
-        u = clustered_grid(n)
-        cache[key] = ca.integrator("dense_iv", "cvodes",
-                                   {"x": sys.zt, "p": ab, "t": tau, "ode": ode, "quad": quad},
-                                   0.0, u[1:].tolist(),
-                                   {"abstol": ATOL, "reltol": RTOL, "max_num_steps": MAX_STEPS,
-                                    **QUIET})
-    out = cache[key](x0=zt_a, p=[s_a, s_b])
-    u = clustered_grid(n)
-    s = s_a + (s_b - s_a) * u
-    Zt = np.hstack([np.asarray(zt_a).reshape(4, 1), np.asarray(out["xf"])])
-    Q = np.hstack([np.zeros((2, 1)), np.asarray(out["qf"])])
-    return sys.e_of_s(s), Zt * sys.D[:, None], Q[0], Q[1]

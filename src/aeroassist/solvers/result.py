@@ -201,8 +201,7 @@ class Solution:
             "c2bar": self.problem.cost.c2bar,
             "cl_bounds": None if bounds is None else [_num(bounds[0]), _num(bounds[1])],
         }
-        for k in ("e", "t", "V", "gamma", "C_L", "p_V", "p_gamma", "altitude_km", "qdot_w_cm2",
-                  "load_g", "dynamic_pressure_kpa"):
+        for k in TRAJECTORY_KEYS:
             out[k] = [_num(v) for v in np.asarray(self.trajectory[k], dtype=float)]
         for k in ("flight_time_s", "min_altitude_km", "peak_qdot_w_cm2", "max_gamma_deg",
                   "exit_V", "exit_gamma", "delta_v2_km_s", "solve_time_s"):

@@ -97,12 +97,7 @@ def newton_shooting(sys, p0t, *, tol: float, max_iter: int):
 
 def dense_from_initial(sys, zt0, n: int):
     """Integrate the scaled system from ``zt0`` and sample on a clustered grid of n points."""
-    F = sys.grid_integrator(n)
-    out = F(x0=zt0)
-    Zt = np.hstack([np.asarray(zt0).reshape(4, 1), np.asarray(out["xf"])])
-    Q = np.hstack([np.zeros((2, 1)), np.asarray(out["qf"])])
-    s = clustered_grid(n)
-    return sys.e_of_s(s), Zt * sys.D[:, None], Q[0], Q[1]
+    return sys.dense(zt0, 0.0, 1.0, n)
 
 
 def solve_shooting(
@@ -120,7 +115,7 @@ def solve_shooting(
     Parameters
     ----------
     problem : TransferProblem
-    guess : Solution, DenseSolution-like (``e``, ``Z``) or array (2,)
+    guess : Solution, an object with ``e``, ``Z``, or array (2,)
         Initial co-states ``(p_V, p_gamma)`` at e1, or a trajectory to take them from.
     tol : float
         Tolerance on the scaled exit-state miss (V / V_entry and gamma / 0.1 rad).

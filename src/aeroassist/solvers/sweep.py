@@ -77,13 +77,18 @@ class SweepResult:
         return [p for row in self.points for p in row if not p.success]
 
 
-def _order(xs: np.ndarray, ys: np.ndarray, x0: float, y0: float) -> list[tuple[int, int]]:
-    """Grid indices by distance (in grid steps) from (x0, y0)."""
+def _distance(xs: np.ndarray, ys: np.ndarray):
+    """Distance in grid steps between two parameter points of the grid ``xs x ys``."""
     dx = (xs[-1] - xs[0]) / max(len(xs) - 1, 1) or 1.0
     dy = (ys[-1] - ys[0]) / max(len(ys) - 1, 1) or 1.0
+    return lambda a, b: math.hypot((a[0] - b[0]) / dx, (a[1] - b[1]) / dy)
+
+
+def _order(xs: np.ndarray, ys: np.ndarray, x0: float, y0: float) -> list[tuple[int, int]]:
+    """Grid indices by distance (in grid steps) from (x0, y0)."""
+    dist = _distance(xs, ys)
     idx = [(i, j) for i in range(len(xs)) for j in range(len(ys))]
-    return sorted(idx, key=lambda ij: (math.hypot((xs[ij[0]] - x0) / dx, (ys[ij[1]] - y0) / dy),
-                                       ij))
+    return sorted(idx, key=lambda ij: (dist((xs[ij[0]], ys[ij[1]]), (x0, y0)), ij))
 
 
 def sweep(
@@ -143,18 +148,12 @@ def _solve_point(base, make, xs, ys, ij, points, base_xy, direct_fallback, direc
     x, y = float(xs[i]), float(ys[j])
     problem = make(x, y)
     t0 = time.perf_counter()
-    dx = (xs[-1] - xs[0]) / max(len(xs) - 1, 1) or 1.0
-    dy = (ys[-1] - ys[0]) / max(len(ys) - 1, 1) or 1.0
+    dist = _distance(xs, ys)
 
-    # starting points: solved neighbours by distance, and the base itself
-    starts = []
-    for kl, p in points.items():
-        if p.success:
-            d = math.hypot((xs[kl[0]] - x) / dx, (ys[kl[1]] - y) / dy)
-            starts.append((d, kl, p.solution))
-    starts.sort(key=lambda t: (t[0], t[1]))
-    starts = starts[:2]
-    d_base = math.hypot((base_xy[0] - x) / dx, (base_xy[1] - y) / dy)
+    # starting points: the two nearest solved neighbours, and the base itself if it is nearer
+    starts = sorted((dist((xs[kl[0]], ys[kl[1]]), (x, y)), kl, p.solution)
+                    for kl, p in points.items() if p.success)[:2]
+    d_base = dist(base_xy, (x, y))
     if not starts or d_base < starts[0][0]:
         starts.insert(0, (d_base, None, base))
 
@@ -167,9 +166,9 @@ def _solve_point(base, make, xs, ys, ij, points, base_xy, direct_fallback, direc
         steps += int(info.get("steps", 0))
         attempts.append(f"continuation from {kl or 'base'}: {sol.status.name}")
         if sol.success:
-            return SweepPoint(ij, x, y, True, "continuation" if kl is not None or d_base else
-                              "base", sol, iterations, steps, time.perf_counter() - t0, kl,
-                              sol.message, attempts=attempts)
+            source = "base" if kl is None and d_base == 0.0 else "continuation"
+            return SweepPoint(ij, x, y, True, source, sol, iterations, steps,
+                              time.perf_counter() - t0, kl, sol.message, attempts=attempts)
         last_message = sol.message
 
     direct_status = direct_message = None
@@ -180,7 +179,8 @@ def _solve_point(base, make, xs, ys, ij, points, base_xy, direct_fallback, direc
         d = solve_direct(problem, throw=False, **direct_options)
         direct_status, direct_message = d.status.name, d.message
         iterations += d.nit
-        attempts.append(f"direct (cold): {d.status.name}")
+        attempts.append(f"direct (cold): {d.status.name}"
+                        + (f", J = {d.cost:.10g}" if d.success else ""))
         if d.success:
             sol = solve(problem, guess=d, throw=False)
             iterations += sol.nit

@@ -27,11 +27,14 @@ from .result import Solution, Status, message_for
 
 @dataclass(frozen=True, slots=True)
 class VerificationTolerances:
-    """Limits on the time-domain re-integration errors and on the dH/de check."""
+    """Limits on the time-domain re-integration errors: the miss of the exit state, the dH/de
+    check (indirect solutions), the relative violation of each path limit (direct solutions,
+    0.5 %)."""
 
     exit_V_km_s: float = 1e-6
     exit_gamma_rad: float = 1e-6
     dH_de_relative: float = 1e-6
+    path_relative: float = 5e-3
 
 
 DEFAULT_TOLERANCES = VerificationTolerances()
