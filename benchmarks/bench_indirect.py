@@ -97,6 +97,15 @@ def main() -> None:
                 print(f"  c2bar = {c2}: flight time {f['t_f']:.2f} s, J = {f['J']:.6f}, "
                       f"C_L(e1) = {f['CL0']:.4f}, C_L(e2) = {f['CLf']:.4f}, "
                       f"peak Qdot {f['qmax']:.2f} W/cm^2")
+        a, b = sols[(None, C2S[0])], sols[(None, C2S[-1])]
+        if a.success and b.success:
+            p = a.problem
+            e = np.linspace(p.e1, p.e2, 8001)
+            d = np.abs(a.extra["costate_of_e"].control(e) - b.extra["costate_of_e"].control(e))
+            i = int(np.argmax(d))
+            print(f"  max |C_L(e), c2bar = {C2S[0]} - c2bar = {C2S[-1]}| = {d[i]:.4f} at "
+                  f"e = {e[i]:.3f} km^2/s^2 (e1 = {p.e1:.3f}); J({C2S[0]}) - J({C2S[-1]}) = "
+                  f"{a.cost - b.cost:.4f}")
 
 
 if __name__ == "__main__":

@@ -5,6 +5,9 @@ Not a test (the fine grid takes tens of minutes).  Run:
     python benchmarks/bench_sweep.py                 # fine grid: beta 5..10 by 0.5 x 3 C_D0
     python benchmarks/bench_sweep.py --coarse        # the test's grid
     python benchmarks/bench_sweep.py --beta 5 10 6 --cd0 0.03 0.08 3   # any grid (start stop count)
+    python benchmarks/bench_sweep.py --probe 7.0 6.9 0.03   # how far the family goes (~9 min)
+    python benchmarks/bench_sweep.py --predictor-check      # beta 7.5 -> 10 with and without
+                                                            # the secant predictor (~3 min)
 
 The atmosphere is the report's eq. (24), rho = rho0 exp(-h / beta), with rho0 = 7.769e10 kg/km^3
 kept and beta changed (as in the report's section 5, where its shooting failed for small
@@ -28,7 +31,8 @@ import numpy as np
 
 from aeroassist import TransferProblem
 from aeroassist.models.atmosphere import ExponentialAtmosphere
-from aeroassist.solvers import solve
+from aeroassist.solvers import continue_to, solve
+from aeroassist.solvers.direct import solve_direct
 from aeroassist.solvers.sweep import sweep
 
 RHO0 = 7.769e10
@@ -48,6 +52,46 @@ def table(res, values, fmt) -> str:
     return "\n".join([head, rule, *rows])
 
 
+def pass_features(sol) -> str:
+    tr = sol.trajectory
+    return (f"J = {sol.cost:.8f}, lowest point {np.min(tr['altitude_km']):.1f} km, peak Qdot "
+            f"{np.max(tr['qdot_w_cm2']):.1f} W/cm^2, C_L in [{np.min(tr['C_L']):.2f}, "
+            f"{np.max(tr['C_L']):.2f}]")
+
+
+def probe(beta_from: float, beta_to: float, cd0: float) -> None:
+    """Solve (beta_from, cd0) (the indirect method from the direct pass) and continue towards
+    beta_to with no failure limit: how far does the family go?"""
+    start_problem = make_problem(beta_from, cd0)
+    start = solve(start_problem, guess=solve_direct(start_problem), throw=False)
+    print(f"start beta {beta_from:g}, C_D0 {cd0:g}: {start.status.name}, {pass_features(start)}",
+          flush=True)
+    if not start.success:
+        return
+    t0 = time.perf_counter()
+    r = continue_to(start, make_problem(beta_to, cd0), throw=False, min_step=1 / 4096)
+    info = r.extra.get("continuation", {})
+    lam = info.get("path", [0.0])[-1]
+    inv_beta = 1 / beta_from + lam * (1 / beta_to - 1 / beta_from)  # as interpolate_problem
+    print(f"towards beta {beta_to:g}: {r.status.name}, lambda reached {lam:.4g} (beta "
+          f"{1 / inv_beta:.4f}), {info.get('steps')} steps, {time.perf_counter() - t0:.0f} s; "
+          f"last pass: {pass_features(r)}")
+
+
+def predictor_check() -> None:
+    """beta 7.5 -> 10 (C_D0 0.04) by continuation with and without the secant predictor."""
+    base = solve(TransferProblem.report_case(1.0))
+    target = make_problem(10.0, 0.04)
+    for predictor in (False, True):
+        t0 = time.perf_counter()
+        r = continue_to(base, target, predictor=predictor, throw=False)
+        info = r.extra.get("continuation", {})
+        print(f"predictor {predictor!s:5}: {r.status.name}, J = {r.cost:.8f}, "
+              f"{info.get('steps')} steps ({info.get('failed_steps')} failed, "
+              f"{info.get('predicted_steps')} predicted), {info.get('iterations')} iterations, "
+              f"{time.perf_counter() - t0:.1f} s", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -55,7 +99,19 @@ def main() -> None:
     ap.add_argument("--beta", nargs=3, type=float, metavar=("START", "STOP", "COUNT"))
     ap.add_argument("--cd0", nargs=3, type=float, metavar=("START", "STOP", "COUNT"))
     ap.add_argument("--no-direct", action="store_true", help="no direct-method fallback")
+    ap.add_argument("--probe", nargs=3, type=float, metavar=("BETA_FROM", "BETA_TO", "CD0"),
+                    help="continue from one point towards another scale height instead")
+    ap.add_argument("--predictor-check", action="store_true",
+                    help="time beta 7.5 -> 10 with and without the secant predictor instead")
     args = ap.parse_args()
+    if args.probe or args.predictor_check:
+        print(f"load average {os.getloadavg()}", flush=True)
+    if args.probe:
+        probe(*args.probe)
+        return
+    if args.predictor_check:
+        predictor_check()
+        return
     if args.coarse:
         betas, cd0s = np.array([5.0, 7.5, 10.0]), np.array([0.03, 0.08])
     else:
@@ -86,6 +142,12 @@ def main() -> None:
     print(table(res, [[code[p.source] for p in r] for r in pts], lambda v: v))
     print("\nJ:\n")
     print(table(res, [[p.cost for p in r] for r in pts], lambda v: f"{v:.5f}"))
+    for title, key, f in (("Lowest point, km", "altitude_km", np.min),
+                          ("Peak heating rate, W/cm^2", "qdot_w_cm2", np.max),
+                          ("Lowest C_L", "C_L", np.min), ("Highest C_L", "C_L", np.max)):
+        print(f"\n{title}:\n")
+        print(table(res, [[f(p.solution.trajectory[key]) if p.success else np.nan for p in r]
+                          for r in pts], lambda v: f"{v:.2f}"))
     print("\nSeconds per point:\n")
     print(table(res, [[p.time_s for p in r] for r in pts], lambda v: f"{v:.0f}"))
     fails = res.failures()
