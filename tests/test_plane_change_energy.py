@@ -232,6 +232,10 @@ def test_delta_i_zero_reproduces_todays_cost(report_coplanar):
     assert abs(s.cost - cp.cost) <= 1e-9
     assert np.all(s.sigma == 0.0) and np.all(s.psi == 0.0) and np.all(s.phi == 0.0)
     assert abs(s.verification["exit_V_error"]) <= 1e-6
+    # solution.json carries the lateral variables (a coplanar solve has none)
+    js = s.to_json_dict()
+    assert js["sigma"] == [0.0] * len(s.sigma) and len(js["p_phi"]) == len(s.sigma)
+    assert "sigma" not in cp.to_json_dict()
 
 
 @pytest.mark.slow
@@ -264,6 +268,12 @@ def test_five_degree_turn_by_continuation(report_coplanar):
     assert v["control_gap_relative"] <= 1e-9
     assert abs(v["time_domain_cost_error"]) <= 1e-6 * s.cost
     assert s.cost > cp.cost and s.extra["nu"] > 0.0
+    # solution.json writes the bank angle and heading of the turn as solved
+    import json
+
+    js = json.loads(s.to_json())
+    assert np.array_equal(np.asarray(js["sigma"]), np.asarray(s.sigma, dtype=float))
+    assert np.array_equal(np.asarray(js["psi"]), np.asarray(s.psi, dtype=float))
     # the time-domain direct transcription (no path limits) from this solution as its guess:
     # J agrees to 2.2e-11 relative on 40 intervals (benchmarks/README.md)
     from aeroassist.planechange.energy_direct import ReportPlaneChangeDirect

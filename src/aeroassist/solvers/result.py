@@ -79,6 +79,9 @@ SolverError = SolveError
 #: Trajectory arrays every Solution carries (equal length, sampled at ``e``).
 TRAJECTORY_KEYS = ("e", "t", "V", "gamma", "C_L", "p_V", "p_gamma", "altitude_km", "qdot_w_cm2",
                    "load_g", "dynamic_pressure_kpa")
+#: Further trajectory keys of a plane-change Solution (:mod:`aeroassist.planechange`), written to
+#: solution.json when present.
+PLANE_CHANGE_KEYS = ("sigma", "psi", "phi", "p_psi", "p_phi")
 
 
 @dataclass(frozen=True)
@@ -213,6 +216,11 @@ class Solution:
         }
         for k in TRAJECTORY_KEYS:
             out[k] = [_num(v) for v in np.asarray(self.trajectory[k], dtype=float)]
+        # a plane change's lateral variables (bank angle, heading, cross-range angle and their
+        # co-states, rad; aeroassist.planechange), when the solve has them
+        for k in PLANE_CHANGE_KEYS:
+            if k in self.trajectory:
+                out[k] = [_num(v) for v in np.asarray(self.trajectory[k], dtype=float)]
         for k in ("flight_time_s", "min_altitude_km", "peak_qdot_w_cm2", "max_gamma_deg",
                   "exit_V", "exit_gamma", "delta_v2_km_s", "solve_time_s"):
             out[k] = _num(s[k])
