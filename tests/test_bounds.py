@@ -154,3 +154,26 @@ def test_cl_max_1p2_is_reported_degenerate_not_a_success(tmp_path, capfd):
     assert sol.cost == pytest.approx(direct.cost, abs=1e-6)
     # the direct method's multiplier co-states see the same open side (its trust box hid it)
     assert direct.status == Status.DEGENERATE_CONTROL and direct.verification["control_gap_far"]
+
+
+@pytest.mark.slow
+def test_tight_box_is_a_relaxed_control_verdict():
+    """C_L in [-0.7, 0.7]: the direct method's hodograph optimum lies inside the polar's convex
+    hull (drag at C_L ~ 0 that only switching between the bounds reaches), the lift form cannot
+    reproduce it, and the default method ends RELAXED_CONTROL with that evidence -- not a
+    success, and not minutes of searching for an extremal that does not exist.  Independent
+    evidence: the NLP's own lift flown in the time domain (the polar's drag) misses the exit
+    by far more than the direct tolerance."""
+    p = TransferProblem.report_case(1.0, cl_bounds=(-0.7, 0.7))
+    sol = solve(p, throw=False)
+    assert sol.status == Status.RELAXED_CONTROL and not sol.success
+    assert sol.method == "direct"
+    assert "chattering" in sol.message and "0.7" in sol.message
+    assert sol.extra["relaxation_gap"] > 0.1
+    lo, hi = sol.extra["relaxed_e_span"]
+    assert min(p.e1, p.e2) < lo < hi < max(p.e1, p.e2)
+    assert abs(sol.verification["exit_V_error"]) > 100 * 2e-5
+    # the box [-0.9, 0.9] is an ordinary optimum: on the polar, verified
+    ok = solve_direct(TransferProblem.report_case(1.0, cl_bounds=(-0.9, 0.9)), throw=False)
+    assert ok.success and ok.extra["relaxation_gap"] < 1e-4
+    assert ok.extra["relaxed_e_span"] is None

@@ -262,6 +262,10 @@ def automatic_guess(problem, *, method: str = "auto", **final_options):
         from .direct import solve_direct
 
         direct = solve_direct(problem, throw=False)
+        if direct.status == Status.RELAXED_CONTROL:
+            # a relaxed (chattering) optimum: no C_L(e) attains it, so no extremal of the
+            # minimum principle exists for the indirect methods to converge to -- the verdict
+            raise SolveError(direct)
         # A converged pass is a good start even when the minimum-principle check on its open
         # side failed (DEGENERATE_CONTROL): the indirect method converges to that extremal and
         # its own check gives the verdict.

@@ -974,7 +974,9 @@ class _DirectSolve:
             dC = np.abs(np.diff(np.c_[_extrapolate_first(tr, C_L), C_L.reshape(tr.N, tr.d)],
                                 axis=1)).max(axis=1)
             flag_err = err > o.defect_tol
-            flag_du = dC > o.control_change
+            # a jump of C_L between its bounds stays inside some interval however often it is
+            # halved: like a corner, only down to _JUNCTION_LENGTH
+            flag_du = (dC > o.control_change) & (tr.h > _JUNCTION_LENGTH)
             flag_junction = _junctions(res) & (tr.h > _JUNCTION_LENGTH)
             if not (flag_err.any() or flag_du.any() or flag_junction.any()):
                 return res, True, "no interval to refine"
@@ -1233,6 +1235,27 @@ class _DirectSolve:
 
 #: junction intervals (where a bound or limit becomes active) are split down to this length (tau)
 _JUNCTION_LENGTH = 1e-3
+
+#: A hodograph point farther than this inside the polar's convex hull (1 - (2 w1 - 1)^2 - w2^2,
+#: 0 on the polar) makes a relaxed optimum when the lift form cannot reproduce it.  Measured:
+#: <= 1.5e-5 on the report's cases (free, C_L in [-1, 1], [-0.9, 0.9]); 0.19 and 0.68 where
+#: the box [-0.7, 0.7], [-0.36, 0.36] makes the optimum chatter (benchmarks/README.md).
+_RELAXED_GAP = 1e-3
+
+
+def _relaxation(hodograph: _NLPResult) -> dict:
+    """The largest gap of phase 1's hodograph inside the polar's convex hull, and the number and
+    e span of the Radau points where it exceeds ``_RELAXED_GAP``."""
+    tr = hodograph.tr
+    if tr.form != _HODOGRAPH:
+        return {"gap": 0.0, "points": 0, "e_span": None}
+    Uh = hodograph.arrays()[3]
+    gap = 1.0 - (2.0 * Uh[0] - 1.0) ** 2 - Uh[1] ** 2
+    e = tr.e[1:]
+    on = gap > _RELAXED_GAP
+    span = (float(e[on].min()), float(e[on].max())) if on.any() else None
+    return {"gap": float(np.max(gap)) if gap.size else 0.0, "points": int(on.sum()),
+            "e_span": span}
 
 
 
@@ -1556,9 +1579,8 @@ def _assemble(run: _DirectSolve, res: _NLPResult, hodograph: _NLPResult, mesh_ok
         s_peak = float(np.max(pq["qdot_w_cm2"][1:]))
     constraints = _constraint_report(run, traj, s_peak) if finite else []
     # relaxation gap of phase 1 (0 when every point is on the drag polar)
-    Uh = hodograph.arrays()[3]
-    slack = (float(np.max(1.0 - (2.0 * Uh[0] - 1.0) ** 2 - Uh[1] ** 2))
-             if hodograph.tr.form == _HODOGRAPH else 0.0)
+    relaxed = _relaxation(hodograph)
+    slack = relaxed["gap"]
     g = (np.asarray(tr.blocks.fg(res.w, [res.J_ref, 0.0])[1]).ravel() if finite
          else np.full(tr.ng, np.nan))
     blk = g[: tr.N * tr.nc].reshape(tr.N, tr.nc)
@@ -1586,6 +1608,9 @@ def _assemble(run: _DirectSolve, res: _NLPResult, hodograph: _NLPResult, mesh_ok
         "ipopt_status": res.ipopt_status,
         "form": tr.form,
         "relaxation_gap": slack,
+        # the e span of a relaxed (chattering) optimum (RELAXED_CONTROL); None otherwise
+        "relaxed_e_span": (relaxed["e_span"] if res is hodograph and slack > _RELAXED_GAP
+                           else None),
         "cl_bounds_used": list(run.cl_bounds),
         "cl_trust_bound": run.box if any(run.trust) else None,
         "trust_box": ({"initial": run.o.cl_trust, "final": run.box, "max": run.o.cl_trust_max,
@@ -1616,6 +1641,19 @@ def _assemble(run: _DirectSolve, res: _NLPResult, hodograph: _NLPResult, mesh_ok
                   f"{boxes}), and that limit is active on e in {rng}: {verdict['reason']}; the "
                   f"pass has no finite minimiser near this one; impose C_L bounds (or raise "
                   f"cl_trust_max)")
+    elif res is hodograph and relaxed["gap"] > _RELAXED_GAP:
+        # the lift form could not reproduce the hodograph optimum, which lies inside the
+        # polar's convex hull: a drag the polar reaches only by switching ever faster between
+        # the C_L bounds (a chattering control, H(C_L_min) = H(C_L_max) on a singular arc)
+        status = Status.RELAXED_CONTROL
+        (a, b), n = relaxed["e_span"], relaxed["points"]
+        detail = (f"on {n} of {tr.M} collocation points between e = {a:.4f} and {b:.4f} "
+                  f"km^2/s^2 the drag the NLP flies lies inside the drag polar's convex hull "
+                  f"(gap up to {relaxed['gap']:.2g}), which C_L reaches only by switching "
+                  f"between {run.cl_bounds[0]:g} and {run.cl_bounds[1]:g}; the relaxed "
+                  f"problem's J = {res.J:.8g} is approached, not attained, by faster and faster "
+                  f"switching (a vehicle that rotates its lift vector, bank-angle control, "
+                  f"can fly it)")
     elif not mesh_ok:
         status = Status.MESH_LIMIT
         detail = note

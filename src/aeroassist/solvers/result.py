@@ -28,6 +28,7 @@ class Status(IntEnum):
     DEGENERATE_CONTROL = 11
     CONTROL_NOT_MINIMAL = 12
     FAMILY_ENDS = 13
+    RELAXED_CONTROL = 14
 
 
 MESSAGES: dict[Status, str] = {
@@ -51,6 +52,8 @@ MESSAGES: dict[Status, str] = {
                                 "the Hamiltonian over the admissible C_L (or is not admissible)",
     Status.FAMILY_ENDS: "the family of passes continued from a solved one turns back (a fold) or "
                         "ends before the target",
+    Status.RELAXED_CONTROL: "relaxed control: the optimum switches ever faster between the C_L "
+                            "bounds (a chattering control); no lift schedule C_L(e) attains it",
 }
 
 
