@@ -1608,9 +1608,8 @@ def _assemble(run: _DirectSolve, res: _NLPResult, hodograph: _NLPResult, mesh_ok
         "ipopt_status": res.ipopt_status,
         "form": tr.form,
         "relaxation_gap": slack,
-        # the e span of a relaxed (chattering) optimum (RELAXED_CONTROL); None otherwise
-        "relaxed_e_span": (relaxed["e_span"] if res is hodograph and slack > _RELAXED_GAP
-                           else None),
+        # "relaxed_e_span" (below): the e span of a relaxed (chattering) optimum
+        # (RELAXED_CONTROL); None otherwise
         "cl_bounds_used": list(run.cl_bounds),
         "cl_trust_bound": run.box if any(run.trust) else None,
         "trust_box": ({"initial": run.o.cl_trust, "final": run.box, "max": run.o.cl_trust_max,
@@ -1621,6 +1620,18 @@ def _assemble(run: _DirectSolve, res: _NLPResult, hodograph: _NLPResult, mesh_ok
         extra["min_peak_qdot_w_cm2"] = s_peak
         extra["objective"] = "minimize peak heating rate"
     verification: dict[str, Any] = {}
+    if finite:
+        extra["control_of_e"] = CollocationSchedule(tr.e1 + tr.de * tr.mesh,
+                                                    C_L.reshape(tr.N, tr.d), tr.d, pr.cl_bounds)
+    if finite and res.converged and run.o.verify:
+        verification = verify_schedule(pr, extra["control_of_e"], float(traj["t"][-1]),
+                                       run.o.tolerances)
+    # a relaxed optimum: the lift-form polish was tried and rejected, phase 1 lies inside the
+    # polar's convex hull, and (when verified) the NLP's lift flown misses -- the evidence
+    relaxed_verdict = (res.converged and res is hodograph and run.o.polish
+                       and relaxed["gap"] > _RELAXED_GAP
+                       and not verification.get("passed", False))
+    extra["relaxed_e_span"] = relaxed["e_span"] if relaxed_verdict else None
     detail = ""
     if not res.converged:
         status = res.status
@@ -1641,7 +1652,7 @@ def _assemble(run: _DirectSolve, res: _NLPResult, hodograph: _NLPResult, mesh_ok
                   f"{boxes}), and that limit is active on e in {rng}: {verdict['reason']}; the "
                   f"pass has no finite minimiser near this one; impose C_L bounds (or raise "
                   f"cl_trust_max)")
-    elif res is hodograph and relaxed["gap"] > _RELAXED_GAP:
+    elif relaxed_verdict:
         # the lift form could not reproduce the hodograph optimum, which lies inside the
         # polar's convex hull: a drag the polar reaches only by switching ever faster between
         # the C_L bounds (a chattering control, H(C_L_min) = H(C_L_max) on a singular arc)
@@ -1659,12 +1670,7 @@ def _assemble(run: _DirectSolve, res: _NLPResult, hodograph: _NLPResult, mesh_ok
         detail = note
     else:
         status = Status.SUCCESS
-    if finite:
-        extra["control_of_e"] = CollocationSchedule(tr.e1 + tr.de * tr.mesh,
-                                                    C_L.reshape(tr.N, tr.d), tr.d, pr.cl_bounds)
     if finite and res.converged and run.o.verify:
-        verification = verify_schedule(pr, extra["control_of_e"], float(traj["t"][-1]),
-                                       run.o.tolerances)
         if status == Status.SUCCESS and not verification["passed"]:
             status = Status.VERIFICATION_FAILED
             detail = "; ".join(verification["failures"])
