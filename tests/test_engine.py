@@ -125,6 +125,42 @@ def test_residual_jacobian_equals_finite_differences(report_pair):
     assert np.all(A_fd[np.abs(np.subtract.outer(np.arange(n), np.arange(n))) > kl] == 0.0)
 
 
+def test_compiled_band_and_lu_equal_numpy_and_lapack(report_pair):
+    """The Newton system of the compiled kernel (solvers/_band.py) against _Mesh.band and
+    LAPACK's dgbtrf/dgbtrs (the path without a compiler), off the solution, both exit modes."""
+    from scipy.linalg import lapack
+
+    from aeroassist.solvers import _band
+
+    kern = _band.kernel()
+    if kern is None:
+        pytest.skip("no C compiler: the engine uses LAPACK")
+    _, en = report_pair
+    g = en.extra["engine"]
+    mesh = E._Mesh(g["mesh"], Radau(5))
+    W = g["W"] * (1.0 + 0.01 * np.sin(np.arange(g["W"].size)).reshape(g["W"].shape))
+    fn = E.point_function(en.problem)
+    raw = fn.raw(mesh.s, W, g["P"])
+    Jf = raw[4:20].reshape(4, 4, mesh.s.size, order="F")
+    ts, te = E._targets(en.problem, g["D"])
+    b = -mesh.residual(W, raw[:4], ts, te)  # the Newton step's right-hand side
+    for exit_w in (None, np.array([3.0e4, 2.0e5])):
+        ab = np.empty((mesh.ld, mesh.n), order="F")
+        kern.band(mesh.N, mesh.d, mesh.h, mesh.A, raw, mesh.kl, mesh.ku, mesh.ld, ab, exit_w)
+        ref = mesh.band(Jf, exit_w)
+        assert np.array_equal(ab[mesh.kl :], ref[mesh.kl :])  # rows above kl: LU workspace
+        piv = np.empty(mesh.n, dtype=np.int32)
+        assert kern.factor(ab, mesh.kl, mesh.ku, piv) == 0
+        lu, lpiv, info = lapack.dgbtrf(ref, mesh.kl, mesh.ku)
+        assert info == 0 and np.array_equal(piv, lpiv)  # the same pivots (dgbtf2's order)
+        x = kern.solve(ab, mesh.kl, mesh.ku, piv, b)
+        x_ref = lapack.dgbtrs(lu, mesh.kl, mesh.ku, b, lpiv)[0]
+        # the same operations up to the order of the sums in the back substitution, amplified
+        # by the conditioning of the system 1 % off the solution (steps of 1e14; measured
+        # difference 1.6e-11 relative)
+        assert np.max(np.abs(x - x_ref)) <= 1e-9 * np.max(np.abs(x_ref))
+
+
 def test_warm_solves_reuse_the_compiled_function(report_pair):
     ms, en = report_pair
     before = E.CODE_GENERATIONS

@@ -57,6 +57,7 @@ from ..models.atmosphere import ExponentialAtmosphere, PerturbedAtmosphere
 from ..ocp.control_law import hamiltonian_control_part, unbounded_minimizer
 from ..ocp.hamiltonian import OptimalControlModel
 from ..problem import CostWeights
+from . import _band
 from ._core import clustered_grid, default_scales
 from .collocation import _guess_arrays
 from .fast import VMFunction, compile_functions
@@ -265,6 +266,11 @@ class _PointFunction:
         )
         self.bounded = bounds is not None and all(math.isfinite(b) for b in bounds)
 
+    def raw(self, S, Zt, P) -> np.ndarray:
+        """The full output (26, M), C order: rows f (4), df/dzt (16, column-major), q (2), C_L,
+        switching (3)."""
+        return self._full(S, Zt, P)
+
     def __call__(self, S, Zt, P):
         """Rates and Jacobians at points ``S`` (M,), ``Zt`` (4, M): returns f (4, M), Jf (4, 4,
         M) with ``Jf[:, :, i] = df/dzt`` at point i, q (2, M), C_L (M,), switching (3, M)."""
@@ -372,6 +378,7 @@ class _Mesh:
         self._band_bc = self.kl + self.ku + extra_r - extra_c + ld * extra_c
         eye = np.eye(d)[None, :, None, :, None] * np.eye(4)[None, None, :, None, :]
         self._eye = eye  # (1, d, 4, d, 4): the identity part of d r_kj / d z_kl
+        self.A = np.ascontiguousarray(radau.A, dtype=float)  # for the compiled band (C order)
         coef = np.array([p[::-1] for p in radau._state_polys])  # [j, power], lowest first
         self._coef = coef
         self._dcoef = coef[:, 1:] * np.arange(1, d + 1)[None, :]
@@ -447,22 +454,42 @@ def _newton(mesh: _Mesh, fn, W, P, t_start, t_end, *, tol: float, max_iter: int,
     The step length follows Deuflhard's natural monotonicity test (the simplified Newton
     correction at the trial point, with the same factorisation, must shrink; scale-invariant,
     which matters for the co-states' very different sizes), with a decrease of the residual
-    accepted too.
+    accepted too.  The band is assembled and factored by the compiled kernel of
+    :mod:`._band` (LAPACK's ``dgbtrf``/``dgbtrs`` without a compiler: the same algorithm).
     """
+    kern = _band.kernel()
+    kl, ku, ld, n = mesh.kl, mesh.ku, mesh.ld, mesh.n
+    if exit_w is not None:
+        exit_w = np.ascontiguousarray(exit_w, dtype=float)
 
     def evaluate(W):
-        f, Jf, *_ = fn(mesh.s, W, P)
-        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(Jf))):
+        out = fn.raw(mesh.s, W, P)
+        if not np.all(np.isfinite(out[:20])):
             return None
-        return mesh.residual(W, f, t_start, t_end, exit_w), Jf
+        return mesh.residual(W, out[:4], t_start, t_end, exit_w), out
+
+    if kern is not None:
+        ab = np.empty((ld, n), order="F")
+        piv = np.empty(n, dtype=np.int32)
+
+        def factor(out):
+            kern.band(mesh.N, mesh.d, mesh.h, mesh.A, out, kl, ku, ld, ab, exit_w)
+            info = kern.factor(ab, kl, ku, piv)
+            return info, lambda b: kern.solve(ab, kl, ku, piv, b)
+
+    else:
+
+        def factor(out):
+            Jf = out[4:20].reshape(4, 4, out.shape[1], order="F")
+            lu, lpiv, info = lapack.dgbtrf(mesh.band(Jf, exit_w), kl, ku, overwrite_ab=1)
+            return info, lambda b: lapack.dgbtrs(lu, kl, ku, b, lpiv)[0]
 
     out = evaluate(W)
     if out is None:
         return W, Status.INTEGRATION_FAILED, "non-finite rates at the initial guess", 0, np.inf
-    r, Jf = out
+    r, raw = out
     nit = 0
     alpha = 1.0
-    kl, ku = mesh.kl, mesh.ku
     while True:
         rmax = float(np.max(np.abs(r)))
         if rmax <= tol:
@@ -476,10 +503,10 @@ def _newton(mesh: _Mesh, fn, W, P, t_start, t_end, *, tol: float, max_iter: int,
                 rmax,
             )
         nit += 1
-        lu, piv, info = lapack.dgbtrf(mesh.band(Jf, exit_w), kl, ku, overwrite_ab=1)
+        info, solve = factor(raw)
         if info != 0:
             return W, Status.SINGULAR_JACOBIAN, f"at iteration {nit}", nit, rmax
-        dw, _ = lapack.dgbtrs(lu, kl, ku, -r, piv)
+        dw = solve(-r)
         if not np.all(np.isfinite(dw)):
             return W, Status.SINGULAR_JACOBIAN, f"at iteration {nit}", nit, rmax
         dW = dw.reshape(-1, 4).T
@@ -492,14 +519,14 @@ def _newton(mesh: _Mesh, fn, W, P, t_start, t_end, *, tol: float, max_iter: int,
             if o2 is not None:
                 rt = o2[0]
                 nrt = float(np.linalg.norm(rt))
-                dwb, _ = lapack.dgbtrs(lu, kl, ku, -rt, piv)
+                dwb = solve(-rt)
                 ndxb = float(np.linalg.norm(dwb))
                 if (
                     ndxb <= (1.0 - 0.25 * alpha) * ndx
                     or nrt <= (1.0 - 1e-4 * alpha) * rn
                     or float(np.max(np.abs(rt))) <= tol
                 ):
-                    W, (r, Jf) = Wt, o2
+                    W, (r, raw) = Wt, o2
                     break
                 # the step the monotonicity model predicts, at most halving
                 denom = float(np.linalg.norm(dwb - (1.0 - alpha) * dw))
@@ -592,11 +619,14 @@ def _refine(b: np.ndarray, err: np.ndarray, tol: float, d: int) -> np.ndarray:
     """Split each interval whose defect estimate exceeds ``tol`` into enough equal parts (the
     estimate scales like h^(d+1))."""
     pieces = np.where(err > tol, np.clip(np.ceil((err / tol) ** (1.0 / (d + 1))), 2, 8), 1)
-    out = [b[:1]]
-    for k in range(b.size - 1):
-        m = int(pieces[k])
-        out.append(np.linspace(b[k], b[k + 1], m + 1)[1:])
-    return np.concatenate(out)
+    m = pieces.astype(int)
+    k = np.repeat(np.arange(b.size - 1), m)
+    i = np.arange(1, m.sum() + 1) - np.repeat(np.cumsum(m) - m, m)  # 1..m in each interval
+    # each interval's np.linspace(b_k, b_k+1, m + 1)[1:], exactly: i * step + b_k, the last b_k+1
+    pts = i * ((b[k + 1] - b[k]) / m[k]) + b[k]
+    last = i == m[k]
+    pts[last] = b[k[last] + 1]
+    return np.concatenate([b[:1], pts])
 
 
 # =============================================================================================

@@ -1,0 +1,220 @@
+"""The engine's Newton system in C: band assembly, banded LU and solves (run-time sizes).
+
+LAPACK's ``dgbtrf`` on the collocation Jacobian (n = 4 (N d + 1), kl = ku = 4d + 1) runs its
+unblocked path (kl < the block size), one BLAS call per column: ~2.3 ms at N = 87, d = 5, of
+which most is call overhead and arithmetic on the band's structural zeros (an interval's rows
+touch 4 (d + 1) of the band's 2 kl + ku + 1 columns).  The same algorithm (``dgbtf2``: the same
+pivots, in the same order) written as plain loops that skip a zero multiplier, with the band
+assembled in C from the point function's output, costs a fraction of it.  It is the
+factorisation of the exported re-planner (:mod:`aeroassist.solvers.export`, ``gbtrf``) with the
+sizes as arguments, compiled once with the system compiler and cached (key: a hash of the
+source).  Without a working compiler the engine keeps LAPACK (:func:`kernel` returns None).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .fast import CACHE_DIR
+
+SOURCE = r"""
+#include <math.h>
+#include <string.h>
+
+#define AB(i, j) ab[(kv + (i) - (j)) + (long)(j) * ld]
+
+/* The collocation Jacobian (engine._Mesh.band) in LAPACK band storage (ld, n), column-major,
+ * from the point function's raw output out (rows, M), row-major (M >= n_pts points):
+ * df_c/dz_cp at point p is out[(4 + c + 4 cp) M + p].  exit_w: NULL for the exact exit rows,
+ * else the penalty weights (2). */
+void aa_band(int N, int d, const double *h, const double *A, const double *out, long M,
+             int kl, int ku, int ld, double *ab, const double *exit_w) {
+  const int n = 4 * (N * d + 1), kv = kl + ku;
+  memset(ab, 0, sizeof(double) * (size_t)ld * n);
+  for (int k = 0; k < N; ++k)
+    for (int j = 1; j <= d; ++j)
+      for (int c = 0; c < 4; ++c) {
+        int row = 2 + 4 * (k * d + j - 1) + c;
+        for (int cp = 0; cp < 4; ++cp) {
+          AB(row, 4 * k * d + cp) = (c == cp) ? -1.0 : 0.0;
+          const double *J = out + (long)(4 + c + 4 * cp) * M + k * d;
+          for (int l = 1; l <= d; ++l) {
+            double v = ((j == l && c == cp) ? 1.0 : 0.0) - h[k] * A[(j - 1) * d + (l - 1)] * J[l];
+            AB(row, 4 * (k * d + l) + cp) = v;
+          }
+        }
+      }
+  AB(0, 0) = 1.0;
+  AB(1, 1) = 1.0;
+  if (exit_w == 0) {
+    AB(n - 2, n - 4) = 1.0;
+    AB(n - 1, n - 3) = 1.0;
+  } else { /* d/dz of p(e2) - exit_w (z(e2) - target) */
+    AB(n - 2, n - 4) = -exit_w[0];
+    AB(n - 1, n - 3) = -exit_w[1];
+    AB(n - 2, n - 2) = 1.0;
+    AB(n - 1, n - 1) = 1.0;
+  }
+}
+
+/* Banded LU with partial pivoting (LAPACK's dgbtf2); 0 or the 1-based index of the first zero
+ * pivot.  piv is 0-based. */
+int aa_gbtrf(int n, int kl, int ku, int ld, double *ab, int *piv) {
+  const int kv = kl + ku;
+  int info = 0, ju = 0;
+  /* dgbtf2 zeroes the fill-in rows of the first columns */
+  for (int j = ku + 1; j < (kv < n ? kv : n); ++j)
+    for (int i = kv - j; i < kl; ++i) ab[i + (long)j * ld] = 0.0;
+  for (int j = 0; j < n; ++j) {
+    if (j + kv < n)
+      for (int i = 0; i < kl; ++i) ab[i + (long)(j + kv) * ld] = 0.0;
+    int km = kl < n - 1 - j ? kl : n - 1 - j;
+    int jp = 0;
+    double amax = fabs(ab[kv + (long)j * ld]);
+    for (int i = 1; i <= km; ++i) {
+      double a = fabs(ab[kv + i + (long)j * ld]);
+      if (a > amax) amax = a, jp = i;
+    }
+    piv[j] = j + jp;
+    if (ab[kv + jp + (long)j * ld] != 0.0) {
+      int top = j + ku + jp < n - 1 ? j + ku + jp : n - 1;
+      if (top > ju) ju = top;
+      if (jp != 0)
+        for (int jj = j; jj <= ju; ++jj) {
+          double *a = &ab[kv + jp + j - jj + (long)jj * ld];
+          double *b = &ab[kv + j - jj + (long)jj * ld];
+          double t = *a;
+          *a = *b;
+          *b = t;
+        }
+      if (km > 0) {
+        double rp = 1.0 / ab[kv + (long)j * ld];
+        double *l = &ab[kv + 1 + (long)j * ld];
+        for (int i = 0; i < km; ++i) l[i] *= rp;
+        for (int jj = j + 1; jj <= ju; ++jj) {
+          double *col = &ab[kv + j - jj + (long)jj * ld];
+          double u = col[0];
+          if (u != 0.0)
+            for (int i = 0; i < km; ++i) col[1 + i] -= l[i] * u;
+        }
+      }
+    } else if (info == 0) {
+      info = j + 1;
+    }
+  }
+  return info;
+}
+
+/* Solve with the factors of aa_gbtrf (dgbtrs, no transpose), in place. */
+void aa_gbtrs(int n, int kl, int ku, int ld, const double *ab, const int *piv, double *x) {
+  const int kv = kl + ku;
+  for (int j = 0; j < n - 1; ++j) {
+    int lm = kl < n - 1 - j ? kl : n - 1 - j;
+    int l = piv[j];
+    if (l != j) {
+      double t = x[l];
+      x[l] = x[j];
+      x[j] = t;
+    }
+    double xj = x[j];
+    if (xj != 0.0)
+      for (int i = 1; i <= lm; ++i) x[j + i] -= ab[kv + i + (long)j * ld] * xj;
+  }
+  for (int j = n - 1; j >= 0; --j) {
+    if (x[j] != 0.0) {
+      x[j] /= ab[kv + (long)j * ld];
+      double t = x[j];
+      int i0 = j - kv > 0 ? j - kv : 0;
+      for (int i = i0; i < j; ++i) x[i] -= t * ab[kv + i - j + (long)j * ld];
+    }
+  }
+}
+"""
+
+_KERNEL: list = []
+
+#: Compiler flags (part of the cache key).
+FLAGS = "-O2"
+
+
+class Kernel:
+    """The compiled routines of :data:`SOURCE` with numpy arguments (see the C comments)."""
+
+    def __init__(self, path: str) -> None:
+        lib = ctypes.CDLL(path)
+        p, i, lg = ctypes.c_void_p, ctypes.c_int, ctypes.c_long
+        self._band = lib.aa_band
+        self._band.argtypes = [i, i, p, p, p, lg, i, i, i, p, p]
+        self._band.restype = None
+        self._trf = lib.aa_gbtrf
+        self._trf.argtypes = [i, i, i, i, p, p]
+        self._trf.restype = i
+        self._trs = lib.aa_gbtrs
+        self._trs.argtypes = [i, i, i, i, p, p, p]
+        self._trs.restype = None
+        self._lib = lib
+
+    def band(self, N, d, h, A, out, kl, ku, ld, ab, exit_w=None) -> None:
+        """Assemble the Jacobian into ``ab`` (ld, n), Fortran order, from ``out`` (rows, M),
+        C order (all float64 and contiguous; ``A`` C order)."""
+        self._band(
+            N,
+            d,
+            h.ctypes.data,
+            A.ctypes.data,
+            out.ctypes.data,
+            out.shape[1],
+            kl,
+            ku,
+            ld,
+            ab.ctypes.data,
+            None if exit_w is None else exit_w.ctypes.data,
+        )
+
+    def factor(self, ab, kl, ku, piv) -> int:
+        """LU of ``ab`` in place (``piv`` int32, 0-based); 0 or the first zero pivot (1-based)."""
+        return self._trf(ab.shape[1], kl, ku, ab.shape[0], ab.ctypes.data, piv.ctypes.data)
+
+    def solve(self, ab, kl, ku, piv, b) -> np.ndarray:
+        """``A^-1 b`` from the factors (a new array)."""
+        x = np.array(b, dtype=float, order="C")
+        self._trs(ab.shape[1], kl, ku, ab.shape[0], ab.ctypes.data, piv.ctypes.data, x.ctypes.data)
+        return x
+
+
+def kernel() -> Kernel | None:
+    """The compiled kernel (built once per cache folder and loaded once per process), or None
+    when no C compiler works."""
+    if _KERNEL:
+        return _KERNEL[0]
+    key = hashlib.sha256((SOURCE + FLAGS).encode()).hexdigest()[:16]
+    lib = CACHE_DIR / f"engine_band_{key}.so"
+    try:
+        if not lib.exists():
+            CACHE_DIR.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory() as tmp:
+                src = Path(tmp) / "band.c"
+                src.write_text(SOURCE)
+                out = Path(tmp) / "band.so"
+                cc = os.environ.get("CC", "gcc")
+                subprocess.run(
+                    [cc, FLAGS, "-fPIC", "-shared", str(src), "-o", str(out), "-lm"],
+                    check=True,
+                    capture_output=True,
+                )
+                tmp_lib = lib.with_suffix(f".{os.getpid()}.tmp")
+                shutil.copyfile(out, tmp_lib)
+                os.replace(tmp_lib, lib)  # atomic: concurrent workers never load a partial file
+        k = Kernel(str(lib))
+    except (OSError, subprocess.CalledProcessError):
+        k = None
+    _KERNEL.append(k)
+    return k
