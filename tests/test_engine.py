@@ -126,8 +126,9 @@ def test_residual_jacobian_equals_finite_differences(report_pair):
 
 
 def test_compiled_band_and_lu_equal_numpy_and_lapack(report_pair):
-    """The Newton system of the compiled kernel (solvers/_band.py) against _Mesh.band and
-    LAPACK's dgbtrf/dgbtrs (the path without a compiler), off the solution, both exit modes."""
+    """The Newton system of the compiled kernel (solvers/_band.py) against _Mesh.residual,
+    _Mesh.band and LAPACK's dgbtrf/dgbtrs (the path without a compiler), off the solution,
+    both exit modes."""
     from scipy.linalg import lapack
 
     from aeroassist.solvers import _band
@@ -145,6 +146,9 @@ def test_compiled_band_and_lu_equal_numpy_and_lapack(report_pair):
     ts, te = E._targets(en.problem, g["D"])
     b = -mesh.residual(W, raw[:4], ts, te)  # the Newton step's right-hand side
     for exit_w in (None, np.array([3.0e4, 2.0e5])):
+        r = kern.residual(mesh.N, mesh.d, mesh.h, mesh.A, W, raw, ts, te, exit_w)
+        r_ref = mesh.residual(W, raw[:4], ts, te, exit_w)
+        assert np.max(np.abs(r - r_ref)) <= 1e-14 * np.max(np.abs(r_ref))  # order of the sums
         ab = np.empty((mesh.ld, mesh.n), order="F")
         kern.band(mesh.N, mesh.d, mesh.h, mesh.A, raw, mesh.kl, mesh.ku, mesh.ld, ab, exit_w)
         ref = mesh.band(Jf, exit_w)
@@ -170,9 +174,16 @@ def test_warm_solves_reuse_the_compiled_function(report_pair):
         1.0, atmosphere=PerturbedAtmosphere(en.problem.atmosphere, density_bias=1.3)
     )
     warm2 = solve(dense, method="engine", guess=en, verify=False)
+    denser = TransferProblem.report_case(
+        1.0, atmosphere=PerturbedAtmosphere(en.problem.atmosphere, density_bias=1.1)
+    )
+    warm3 = solve(denser, method="engine", guess=en, verify=False)
     assert E.CODE_GENERATIONS == before
-    assert warm.success and warm2.success
+    assert warm.success and warm2.success and warm3.success
     assert warm.nit <= 4
+    # the first-order (tangent) density predictor: 6 Newton iterations in all (measured; 9 with
+    # the altitude-shift predictor, 11 from the unchanged nodes)
+    assert warm3.nit <= 7
     # the warm c2bar = 1.1 solve against multiple shooting started from the same warm guess
     ref = solve_multiple_shooting(c2, ms, tol=1e-12, verify=False)
     assert abs(warm.cost - ref.cost) <= 1e-8 * ref.cost

@@ -60,6 +60,12 @@ def test_closed_loop_with_the_engine_flies_the_nominal_and_a_dispersed_pass(prob
     f = fly(des, law, DispersionModel().sample_index(99, 3))
     assert f.outcome == "exit" and f.failed_updates == 0
     assert abs(f.delta_v2_error_km_s) < 0.02
-    assert law.describe()["replanner"] == "engine" and "replanner" not in ClosedLoop().describe()
+    # the engine is the default re-planner, with its own Newton budget; fast keeps its 10
+    assert ClosedLoop() == law and ClosedLoop().describe()["replanner"] == "engine"
+    fast = ClosedLoop(replanner="fast")
+    assert fast.max_iter == 10 and fast.describe()["replanner"] == "fast"
+    assert ClosedLoop(replanner="fast", max_iter=30).max_iter == 30
     with pytest.raises(ValueError, match="replanner"):
         ClosedLoop(replanner="other")
+    with pytest.raises(ValueError, match="max_iter"):
+        ClosedLoop(max_iter=0)

@@ -60,7 +60,7 @@ def des(report_problem):
 @pytest.fixture(scope="module")
 def replanner(des):
     """The closed loop's compiled re-planner and the nominal plan on its grid."""
-    ctx = context(des, ClosedLoop())
+    ctx = context(des, ClosedLoop(replanner="fast"))
     return ctx.replanner, ctx.nominal_plan
 
 
@@ -107,7 +107,7 @@ def test_replanner_reproduces_the_nominal_optimum_at_fourth_order(report_problem
     for N in (40, 80):
         R = Replanner(report_problem, intervals=N, n_params=2)
         grid = R.grid_from_plan(report_problem.e1, e_plan=des.e, t_plan=des.t)
-        guess = context(des, ClosedLoop()).nominal_plan
+        guess = context(des, ClosedLoop(replanner="fast")).nominal_plan
         res = R.solve(report_problem.e1, x0, guess, grid=grid, exit="exact", max_iter=30)
         assert res.converged, res.message
         V, g = res.plan.exit_state

@@ -1,16 +1,16 @@
-"""The closed loop re-planned by the compiled engine (``ClosedLoop(replanner="engine")``).
+"""The closed loop re-planned by the compiled engine (the default of
+:class:`~aeroassist.guidance.laws.ClosedLoop`, ``replanner="engine"``).
 
-The same guide as the default closed loop (:class:`~aeroassist.guidance.laws.ClosedLoop`: every
-``update_interval_s`` the remaining optimal pass is re-solved from the current energy and state
-with the density fitted to the measured drag; a failed re-solve keeps the last good plan), with
-the engine's re-planner (:func:`~aeroassist.solvers.engine.replan_engine`: the Radau collocation
-of the necessary conditions on the previous plan's mesh mapped onto [e, e2], warm-started on the
+Every ``update_interval_s`` the remaining optimal pass is re-solved from the current energy and
+state with the density fitted to the measured drag; a failed re-solve keeps the last good plan.
+The re-planner is :func:`~aeroassist.solvers.engine.replan_engine`: the Radau collocation of the
+necessary conditions on the previous plan's mesh mapped onto [e, e2], warm-started on the
 previous plan, the homotopy from it when Newton fails, and once more on the mesh with every
-interval halved when that fails too) instead of the Hermite-Simpson
-:class:`~aeroassist.solvers.fast.Replanner`.  The plans are engine Solutions.  The design plan
-is solved on a coarser mesh than the engine's default (:data:`DESIGN_OPTS`); the measured
-failure rates and times are in benchmarks/README.md (``bench_export.py closed-loop``, with
-``max_iter=30``).
+interval halved when that fails too -- the engine of ``solve``, not a second solver.  The plans
+are engine Solutions.  The design plan is solved on a coarser mesh than the engine's default
+(:data:`DESIGN_OPTS`); the measured failure rates and times are in benchmarks/README.md
+(``bench_export.py closed-loop``, ``max_iter=30``).  ``ClosedLoop(replanner="fast")`` flies the
+Hermite-Simpson :class:`~aeroassist.solvers.fast.Replanner` instead (kept as a cross-check).
 
 The engine's model takes the density as a factor of the design atmosphere: the re-plan uses the
 estimator's factor at the current altitude (the fitted altitude gradient is not carried into the
@@ -34,6 +34,9 @@ from .laws import Guide, UpdateRecord
 #: coarser than the default (report case: 40 intervals instead of 87; J within 1e-10 of the
 #: default's, benchmarks/README.md), so a Newton iteration costs about half.
 DESIGN_OPTS = Engine(mesh_tol=1e-5, intervals=10)
+#: The design plan's options when :data:`DESIGN_OPTS` fails: the same tolerance from a
+#: 40-interval first mesh.
+FALLBACK_OPTS = Engine(mesh_tol=1e-5, intervals=40)
 
 _DESIGNS: dict = {}
 
@@ -46,6 +49,11 @@ def engine_design(design):
         if len(_DESIGNS) > 8:
             _DESIGNS.clear()
         sol = solve_engine(design.problem, design, opts=DESIGN_OPTS, verify=False, throw=False)
+        if not sol.success:
+            # the 10-interval first mesh is too coarse for some designs (measured: the bank
+            # channel's plan with C_L in [-0.9, 0.9] fails on it and converges from 40)
+            sol = solve_engine(design.problem, design, opts=FALLBACK_OPTS, verify=False,
+                               throw=False)
         if not sol.success:
             raise RuntimeError(f"closed loop (engine): the design pass did not converge on the "
                                f"engine ({sol.message})")

@@ -7,8 +7,9 @@
   drag.
 * :class:`ClosedLoop` re-solves the remaining optimal problem every ``update_interval_s`` from the
   navigated state and energy, with the density model fitted to the drag measurements, warm-started
-  from the previous plan (:class:`~aeroassist.solvers.fast.Replanner`); a failed re-solve keeps
-  the last good plan and is recorded as failed.
+  from the previous plan (the compiled engine, :mod:`aeroassist.guidance.engine_guide`; the
+  Hermite-Simpson :class:`~aeroassist.solvers.fast.Replanner` with ``replanner="fast"``); a failed
+  re-solve keeps the last good plan and is recorded as failed.
 
 **The rotating world.**  In the full truth (1)-(6) the guidance is given the *inertial*
 ``(r, V, gamma)`` (:mod:`aeroassist.frames`) and re-plans the report's energy model in the
@@ -155,7 +156,8 @@ class ClosedLoop:
     update_interval_s : float
         Time between re-plans, s.
     intervals : int
-        Collocation intervals of the re-planner.
+        Collocation intervals of the fast re-planner (the engine re-plans on the design plan's
+        mesh, :data:`~aeroassist.guidance.engine_guide.DESIGN_OPTS`).
     density_terms : int
         Terms of the fitted density model (1 = a factor; 2 = factor and altitude gradient).
     density_prior : float
@@ -168,10 +170,15 @@ class ClosedLoop:
     min_time_to_go_s : float
         No re-plan when the plan has less than this left to the exit, s.
     max_iter, homotopy_budget : int
-        Newton iterations per attempt, and per homotopy (see ``Replanner.solve``).
-    replanner : {"fast", "engine"}
-        The re-planner: the Hermite-Simpson :class:`~aeroassist.solvers.fast.Replanner`, or
-        the compiled engine (:mod:`aeroassist.guidance.engine_guide`; experimental).
+        Newton iterations per attempt, and per homotopy (see ``Replanner.solve`` and
+        :func:`~aeroassist.solvers.engine.replan_engine`); ``max_iter`` defaults to 30 for the
+        engine and 10 for the fast re-planner (the values their failure rates were measured
+        with, benchmarks/README.md).
+    replanner : {"engine", "fast"}
+        The re-planner: the compiled engine (:mod:`aeroassist.guidance.engine_guide`, the
+        default: the Radau collocation of :mod:`aeroassist.solvers.engine`, exact), or the
+        Hermite-Simpson :class:`~aeroassist.solvers.fast.Replanner` (a cross-check; its J is
+        ~1e-4 off and more of its updates fail).
     """
 
     update_interval_s: float = 5.0
@@ -180,9 +187,9 @@ class ClosedLoop:
     density_prior: float = 0.1
     between: str = "schedule"
     min_time_to_go_s: float = 5.0
-    max_iter: int = 10
+    max_iter: int | None = None
     homotopy_budget: int = 40
-    replanner: str = "fast"
+    replanner: str = "engine"
     name: ClassVar[str] = "closed-loop"
 
     def __post_init__(self) -> None:
@@ -193,7 +200,11 @@ class ClosedLoop:
         if int(self.density_terms) != self.density_terms or not 1 <= self.density_terms <= 4:
             raise ValueError(f"density_terms = {self.density_terms!r}: must be 1..4")
         if self.replanner not in ("fast", "engine"):
-            raise ValueError(f"replanner = {self.replanner!r}: must be 'fast' or 'engine'")
+            raise ValueError(f"replanner = {self.replanner!r}: must be 'engine' or 'fast'")
+        if self.max_iter is None:  # the re-planner's own default (frozen: set once here)
+            object.__setattr__(self, "max_iter", 30 if self.replanner == "engine" else 10)
+        if int(self.max_iter) != self.max_iter or self.max_iter < 1:
+            raise ValueError(f"max_iter = {self.max_iter!r}: must be an integer >= 1")
 
     def guide(self, ctx: GuidanceContext) -> Guide:
         """The guide of one flight (re-planning from the current state)."""
@@ -210,7 +221,7 @@ class ClosedLoop:
                 "density_prior": self.density_prior,
                 "between": self.between, "min_time_to_go_s": self.min_time_to_go_s,
                 "max_iter": self.max_iter, "homotopy_budget": self.homotopy_budget,
-                **({"replanner": self.replanner} if self.replanner != "fast" else {})}
+                "replanner": self.replanner}
 
 
 def law_from_name(name: str, **options):

@@ -65,6 +65,34 @@ void aa_band(int N, int d, const double *h, const double *A, const double *out, 
   }
 }
 
+/* The collocation residual (engine._Mesh.residual): W (4, n_pts) row-major, the rates f in
+ * the first 4 rows of out (rows, M) row-major; r (n) point-major. */
+void aa_residual(int N, int d, const double *h, const double *A, const double *W,
+                 const double *out, long M, const double *ts, const double *te,
+                 const double *exit_w, double *r) {
+  const long np_ = (long)N * d + 1;
+  const int n = 4 * (N * d + 1);
+  r[0] = W[0] - ts[0];
+  r[1] = W[np_] - ts[1];
+  for (int k = 0; k < N; ++k)
+    for (int j = 1; j <= d; ++j)
+      for (int c = 0; c < 4; ++c) {
+        const double *Wc = W + c * np_ + (long)k * d;
+        const double *Fc = out + c * M + (long)k * d;
+        double s = 0.0;
+        for (int l = 1; l <= d; ++l) s += A[(j - 1) * d + (l - 1)] * Fc[l];
+        r[2 + 4 * (k * d + j - 1) + c] = Wc[j] - Wc[0] - h[k] * s;
+      }
+  const long e = np_ - 1;
+  if (exit_w == 0) {
+    r[n - 2] = W[e] - te[0];
+    r[n - 1] = W[np_ + e] - te[1];
+  } else {
+    r[n - 2] = W[2 * np_ + e] - exit_w[0] * (W[e] - te[0]);
+    r[n - 1] = W[3 * np_ + e] - exit_w[1] * (W[np_ + e] - te[1]);
+  }
+}
+
 /* Banded LU with partial pivoting (LAPACK's dgbtf2); 0 or the 1-based index of the first zero
  * pivot.  piv is 0-based. */
 int aa_gbtrf(int n, int kl, int ku, int ld, double *ab, int *piv) {
@@ -160,7 +188,32 @@ class Kernel:
         self._trs = lib.aa_gbtrs
         self._trs.argtypes = [i, i, i, i, p, p, p]
         self._trs.restype = None
+        self._res = lib.aa_residual
+        self._res.argtypes = [i, i, p, p, p, p, lg, p, p, p, p]
+        self._res.restype = None
         self._lib = lib
+
+    def residual(self, N, d, h, A, W, out, t_start, t_end, exit_w=None) -> np.ndarray:
+        """The collocation residual (a new array) from the nodes ``W`` (4, n_pts) and the rates
+        in the first rows of ``out`` (rows, M), C order."""
+        W = np.ascontiguousarray(W, dtype=float)
+        ts = np.ascontiguousarray(t_start, dtype=float)
+        te = np.ascontiguousarray(t_end, dtype=float)
+        r = np.empty(4 * W.shape[1])
+        self._res(
+            N,
+            d,
+            h.ctypes.data,
+            A.ctypes.data,
+            W.ctypes.data,
+            out.ctypes.data,
+            out.shape[1],
+            ts.ctypes.data,
+            te.ctypes.data,
+            None if exit_w is None else exit_w.ctypes.data,
+            r.ctypes.data,
+        )
+        return r
 
     def band(self, N, d, h, A, out, kl, ku, ld, ab, exit_w=None) -> None:
         """Assemble the Jacobian into ``ab`` (ld, n), Fortran order, from ``out`` (rows, M),

@@ -359,8 +359,18 @@ class _Mesh:
         self.n = 4 * self.n_pts
         # banded storage: kl = ku = 4d + 1 (see the module docstring); ab[kl + ku + i - j, j]
         self.kl = self.ku = 4 * d + 1
-        ld = 2 * self.kl + self.ku + 1
-        self.ld = ld
+        self.ld = 2 * self.kl + self.ku + 1
+        self.A = np.ascontiguousarray(radau.A, dtype=float)  # for the compiled band (C order)
+        coef = np.array([p[::-1] for p in radau._state_polys])  # [j, power], lowest first
+        self._coef = coef
+        self._dcoef = coef[:, 1:] * np.arange(1, d + 1)[None, :]
+        self._powers = np.arange(d + 1)
+
+    @functools.cached_property
+    def _band_index(self):
+        """Scatter indices of :meth:`band` (built on first use: the compiled kernel of
+        :mod:`._band` assembles the band without them)."""
+        N, d, ld, n = self.N, self.d, self.ld, self.n
         k, j, c, l, cp = np.meshgrid(
             np.arange(N),
             np.arange(1, d + 1),
@@ -371,18 +381,12 @@ class _Mesh:
         )
         rows = 2 + 4 * (k * d + j - 1) + c
         cols = 4 * (k * d + l) + cp
-        n = self.n
         extra_r = np.array([0, 1, n - 2, n - 1])
         extra_c = np.array([0, 1, n - 4, n - 3])
-        self._band_block = (self.kl + self.ku + rows - cols + ld * cols).ravel()
-        self._band_bc = self.kl + self.ku + extra_r - extra_c + ld * extra_c
+        block = (self.kl + self.ku + rows - cols + ld * cols).ravel()
+        bc = self.kl + self.ku + extra_r - extra_c + ld * extra_c
         eye = np.eye(d)[None, :, None, :, None] * np.eye(4)[None, None, :, None, :]
-        self._eye = eye  # (1, d, 4, d, 4): the identity part of d r_kj / d z_kl
-        self.A = np.ascontiguousarray(radau.A, dtype=float)  # for the compiled band (C order)
-        coef = np.array([p[::-1] for p in radau._state_polys])  # [j, power], lowest first
-        self._coef = coef
-        self._dcoef = coef[:, 1:] * np.arange(1, d + 1)[None, :]
-        self._powers = np.arange(d + 1)
+        return block, bc, eye  # eye (1, d, 4, d, 4): the identity part of d r_kj / d z_kl
 
     def nodes_of(self, k: int) -> slice:
         return slice(k * self.d, k * self.d + self.d + 1)
@@ -420,17 +424,17 @@ class _Mesh:
     def band(self, Jf, exit_w=None) -> np.ndarray:
         """The Jacobian of :meth:`residual` in LAPACK band storage, from df/dz (4, 4, n_pts)."""
         N, d = self.N, self.d
+        block, bc, eye = self._band_index
         Ji = Jf[:, :, 1:].reshape(4, 4, N, d).transpose(2, 0, 3, 1)  # [k, c, l, c']
         vals = np.empty((N, d, 4, d + 1, 4))
         vals[:, :, :, 0, :] = -np.eye(4)[None, None]
         vals[:, :, :, 1:, :] = (
-            self._eye
-            - self.h[:, None, None, None, None] * self.R.A[None, :, None, :, None] * Ji[:, None]
+            eye - self.h[:, None, None, None, None] * self.R.A[None, :, None, :, None] * Ji[:, None]
         )
         ab = np.zeros((self.ld, self.n), order="F")
         flat = ab.ravel(order="F")  # a view (F-contiguous)
-        flat[self._band_block] = vals.ravel()
-        flat[self._band_bc] = 1.0
+        flat[block] = vals.ravel()
+        flat[bc] = 1.0
         if exit_w is not None:  # d/dz of p(e2) - exit_w (z(e2) - target): rows n-2, n-1
             n, o = self.n, self.kl + self.ku
             flat[o + self.ld * (n - 4) + 2], flat[o + self.ld * (n - 3) + 2] = -exit_w
@@ -448,6 +452,30 @@ class _Mesh:
         return self.h * err
 
 
+def _residual(mesh: _Mesh, W, out, t_start, t_end, exit_w=None) -> np.ndarray:
+    """The collocation residual from the nodes and the point function's raw output."""
+    kern = _band.kernel()
+    if kern is not None:
+        return kern.residual(mesh.N, mesh.d, mesh.h, mesh.A, W, out, t_start, t_end, exit_w)
+    return mesh.residual(W, out[:4], t_start, t_end, exit_w)
+
+
+def _factor(mesh: _Mesh, out, exit_w=None):
+    """Factor the Newton matrix at the raw output ``out``: ``(info, solve)`` (info != 0: a zero
+    pivot), by the compiled kernel of :mod:`._band` or LAPACK (the same algorithm)."""
+    kern = _band.kernel()
+    kl, ku = mesh.kl, mesh.ku
+    if kern is not None:
+        ab = np.empty((mesh.ld, mesh.n), order="F")
+        piv = np.empty(mesh.n, dtype=np.int32)
+        kern.band(mesh.N, mesh.d, mesh.h, mesh.A, out, kl, ku, mesh.ld, ab, exit_w)
+        info = kern.factor(ab, kl, ku, piv)
+        return info, lambda b: kern.solve(ab, kl, ku, piv, b)
+    Jf = out[4:20].reshape(4, 4, out.shape[1], order="F")
+    lu, lpiv, info = lapack.dgbtrf(mesh.band(Jf, exit_w), kl, ku, overwrite_ab=1)
+    return info, lambda b: lapack.dgbtrs(lu, kl, ku, b, lpiv)[0]
+
+
 def _newton(mesh: _Mesh, fn, W, P, t_start, t_end, *, tol: float, max_iter: int, exit_w=None):
     """Damped Newton on the collocation equations; returns (W, status, detail, nit, rmax).
 
@@ -457,8 +485,6 @@ def _newton(mesh: _Mesh, fn, W, P, t_start, t_end, *, tol: float, max_iter: int,
     accepted too.  The band is assembled and factored by the compiled kernel of
     :mod:`._band` (LAPACK's ``dgbtrf``/``dgbtrs`` without a compiler: the same algorithm).
     """
-    kern = _band.kernel()
-    kl, ku, ld, n = mesh.kl, mesh.ku, mesh.ld, mesh.n
     if exit_w is not None:
         exit_w = np.ascontiguousarray(exit_w, dtype=float)
 
@@ -466,23 +492,10 @@ def _newton(mesh: _Mesh, fn, W, P, t_start, t_end, *, tol: float, max_iter: int,
         out = fn.raw(mesh.s, W, P)
         if not np.all(np.isfinite(out[:20])):
             return None
-        return mesh.residual(W, out[:4], t_start, t_end, exit_w), out
+        return _residual(mesh, W, out, t_start, t_end, exit_w), out
 
-    if kern is not None:
-        ab = np.empty((ld, n), order="F")
-        piv = np.empty(n, dtype=np.int32)
-
-        def factor(out):
-            kern.band(mesh.N, mesh.d, mesh.h, mesh.A, out, kl, ku, ld, ab, exit_w)
-            info = kern.factor(ab, kl, ku, piv)
-            return info, lambda b: kern.solve(ab, kl, ku, piv, b)
-
-    else:
-
-        def factor(out):
-            Jf = out[4:20].reshape(4, 4, out.shape[1], order="F")
-            lu, lpiv, info = lapack.dgbtrf(mesh.band(Jf, exit_w), kl, ku, overwrite_ab=1)
-            return info, lambda b: lapack.dgbtrs(lu, kl, ku, b, lpiv)[0]
+    def factor(out):
+        return _factor(mesh, out, exit_w)
 
     out = evaluate(W)
     if out is None:
@@ -668,7 +681,7 @@ def _start(problem, guess, opts: Engine, radau: Radau):
                 W = g["W"].copy()
                 k_old, k_new = g["P"][1], split_density(problem.atmosphere)[1]
                 if k_new != k_old:
-                    W = _shift_density(problem, mesh, W, D, math.log(k_new / k_old))
+                    W = _density_tangent(mesh, point_function(problem), W, g["P"], k_new)
             else:
                 _, Z = _guess_arrays(guess, problem, 2001)
                 s = clustered_grid(2001)
@@ -691,6 +704,33 @@ def _start(problem, guess, opts: Engine, radau: Radau):
         Z = np.vstack([np.interp(mesh.s, s, row) for row in Zg])
     D = default_scales(problem, Z)
     return mesh, Z / D[:, None], D, None
+
+
+def _density_tangent(mesh: _Mesh, fn, W, P_old, k_new: float) -> np.ndarray:
+    """The first-order predictor of the nodes for the density factor ``k_new``: ``W + (k_new -
+    k) dW/dk`` with ``dW/dk = -J^-1 dr/dk`` at the previous solution ``W`` (parameters
+    ``P_old``, factor k).  dr/dk is a central difference of the compiled residual (a starting
+    point only: the solution is Newton's on the exact equations); the nodes unchanged if the
+    factorisation fails.  Measured on the report case from c2bar = 1 (Newton iterations on the
+    first mesh, against the altitude-shift predictor :func:`_shift_density`): x0.7 14 (16),
+    x1.1 5 (8), x1.3 9 (10)."""
+    k = float(P_old[1])
+    dk = 1e-6 * k
+    z2 = np.zeros(2)
+    r = []
+    for sign in (1.0, -1.0):
+        Pk = np.array(P_old, float)
+        Pk[1] = k + sign * dk
+        r.append(_residual(mesh, W, fn.raw(mesh.s, W, Pk), z2, z2))
+    out = fn.raw(mesh.s, W, np.asarray(P_old, float))
+    if not np.all(np.isfinite(out[:20])):
+        return W
+    info, solve = _factor(mesh, out)
+    if info != 0:
+        return W
+    T = solve(-(r[0] - r[1]) / (2.0 * dk)).reshape(-1, 4).T
+    Wn = W + (k_new - k) * T
+    return Wn if np.all(np.isfinite(Wn)) else W
 
 
 def _shift_density(problem, mesh, W, D, log_ratio: float, e=None) -> np.ndarray:
