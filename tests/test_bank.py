@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -21,6 +22,72 @@ from aeroassist.orbits import entry_state
 BANK = BankControl()
 
 
+def test_the_plan_vehicle_flies_the_trimmed_drag_within_the_stated_bound():
+    """The plan's polar C_D0' + K' u^2 equals the vehicle's drag at C_L_trim (what the truth
+    flies), and its error over the plan's |u| <= plan_bound is at most K' C_L_trim^2, never an
+    over-estimate (hand check: 0.05 + 1.4 * 0.25 = 0.40, K' = 0.14, bound 0.035)."""
+    from aeroassist.models.vehicle import REPORT_VEHICLE
+
+    pv = BANK.plan_vehicle(REPORT_VEHICLE)
+    trim_cd = REPORT_VEHICLE.drag_coefficient(BANK.C_L_trim)
+    assert BANK.C_L_trim == 0.5 and trim_cd == pytest.approx(0.40, rel=1e-14)
+    assert pv.drag_coefficient(BANK.C_L_trim) == pytest.approx(trim_cd, rel=1e-14)
+    assert pv.K == pytest.approx(0.14, rel=1e-14)
+    assert (pv.C_L_min, pv.C_L_max) == (-BANK.plan_bound, BANK.plan_bound)
+    u = np.linspace(-BANK.plan_bound, BANK.plan_bound, 201)
+    err = trim_cd - np.array([pv.drag_coefficient(x) for x in u])
+    assert err.min() >= 0.0
+    assert err.max() == pytest.approx(BANK.plan_drag_error_bound(REPORT_VEHICLE), rel=1e-12)
+    assert BANK.plan_drag_error_bound(REPORT_VEHICLE) == pytest.approx(0.035, rel=1e-12)
+    assert err.min() == pytest.approx(0.14 * (0.25 - 0.45**2), rel=1e-9)
+
+
+def test_config_c_l_trim_is_read_validated_and_not_part_of_the_problem(tmp_path):
+    from aeroassist.config import ConfigError, load_problem, load_trim, problem_from_mapping
+
+    good = tmp_path / "trim.toml"
+    good.write_text("[vehicle]\nC_L_trim = 0.4\n")
+    assert load_trim(good) == 0.4
+    assert load_problem(good) == problem_from_mapping({})
+    plain = tmp_path / "plain.toml"
+    plain.write_text("[vehicle]\nK = 1.4\n")
+    assert load_trim(plain) is None
+    for value, needle in (("0", "must be in (0, 5]"), ("6.5", "must be in (0, 5]"),
+                          ('"high"', "must be a number")):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(f"[vehicle]\nC_L_trim = {value}\n")
+        for load in (load_trim, load_problem):
+            with pytest.raises(ConfigError, match=r"bad.toml: \[vehicle\] C_L_trim = "):
+                load(bad)
+            with pytest.raises(ConfigError, match=re.escape(needle)):
+                load(bad)
+
+
+def test_cli_bad_config_c_l_trim_exits_2_in_one_line(capsys, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[vehicle]\nC_L_trim = -0.5\n")
+    code = main(["guide", "--law", "closed-loop", "--model", "full", "--control", "bank",
+                 "--config", str(bad)])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == ""
+    lines = err.splitlines()
+    assert len(lines) == 1 and "[vehicle] C_L_trim = -0.5: must be in (0, 5]" in lines[0], err
+
+
+def test_cl_trim_comes_from_the_flag_then_the_config_then_the_default(tmp_path):
+    import argparse
+
+    from aeroassist.cli.guide import _bank_control
+
+    cfg = tmp_path / "t.toml"
+    cfg.write_text("[vehicle]\nC_L_trim = 0.4\n")
+    base = {"control": "bank", "model": "full", "bank_margin": 0.1, "bank_rate": 20.0,
+            "bank_accel": 5.0, "corridor_entry": 0.5, "corridor_exit": 0.02}
+    assert _bank_control(argparse.Namespace(**base, cl_trim=None, config=None)).C_L_trim == 0.5
+    assert _bank_control(argparse.Namespace(**base, cl_trim=None, config=cfg)).C_L_trim == 0.4
+    assert _bank_control(argparse.Namespace(**base, cl_trim=0.3, config=cfg)).C_L_trim == 0.3
+
+
 def test_bank_control_rejects_bad_values_naming_the_field():
     for kwargs, needle in (
         ({"C_L_trim": 0.0}, "vehicle.C_L_trim"),
@@ -29,6 +96,7 @@ def test_bank_control_rejects_bad_values_naming_the_field():
         ({"max_accel_deg_s2": math.nan}, "bank acceleration limit"),
         ({"corridor_exit_deg": 1.0}, "corridor at exit"),
         ({"vertical": "drag"}, "bank vertical"),
+        ({"plan_K_fraction": 0.0}, "bank plan K fraction"),
     ):
         with pytest.raises(ValueError, match=needle):
             BankControl(**kwargs)

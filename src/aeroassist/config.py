@@ -6,7 +6,8 @@ A configuration file has the sections of ``examples/report.toml``::
     [atmosphere]  model = "exponential" | "us1976" | "nrlmsis", top_altitude_km, and
                   rho0_kg_km3, scale_height_km                     (exponential)
                   f107, f107a, ap, latitude_deg, longitude_deg, date, version   (nrlmsis)
-    [vehicle]     C_D0, K, mass_to_area_kg_m2, C_L_min, C_L_max (the bounds are optional)
+    [vehicle]     C_D0, K, mass_to_area_kg_m2, C_L_min, C_L_max (the bounds are optional),
+                  C_L_trim (the trimmed C_L of bank-angle control, ``--control bank``)
     [heating]     model = "report" (A) | "sutton-graves" (nose_radius_m, k_si)
     [entry]       speed_km_s, gamma_deg or gamma_rad (not both), altitude_km,
                   latitude_deg or latitude_rad, heading = "ascending" | "descending"
@@ -60,6 +61,8 @@ __all__ = [
     "load_problem",
     "problem_from_mapping",
     "problem_to_mapping",
+    "trim_from_mapping",
+    "load_trim",
 ]
 
 
@@ -72,7 +75,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "earth": ("mu_km3_s2", "radius_km", "rotation_rad_s"),
     "atmosphere": ("model", "top_altitude_km", "rho0_kg_km3", "scale_height_km", "f107", "f107a",
                    "ap", "latitude_deg", "longitude_deg", "date", "version"),
-    "vehicle": ("C_D0", "K", "mass_to_area_kg_m2", "C_L_min", "C_L_max"),
+    "vehicle": ("C_D0", "K", "mass_to_area_kg_m2", "C_L_min", "C_L_max", "C_L_trim"),
     "heating": ("model", "A", "nose_radius_m", "k_si"),
     "entry": ("speed_km_s", "gamma_deg", "gamma_rad", "altitude_km", "latitude_deg",
               "latitude_rad", "heading"),
@@ -122,6 +125,11 @@ def load_problem(path: str | Path) -> TransferProblem:
         If the file cannot be read, is not TOML, or describes an invalid problem; the message names
         the file, the ``[section] key`` and what is wrong.
     """
+    return problem_from_mapping(_read(path), source=str(path))
+
+
+def _read(path: str | Path) -> dict:
+    """The parsed TOML of ``path``; a ConfigError naming the file when it cannot be read."""
     source = str(path)
     try:
         with open(path, "rb") as f:
@@ -136,7 +144,43 @@ def load_problem(path: str | Path) -> TransferProblem:
         raise ConfigError(f"{source}: not valid TOML: {exc}") from None
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{source}: not valid TOML (not UTF-8 text): {exc.reason}") from None
-    return problem_from_mapping(data, source=source)
+    return data
+
+
+#: The allowed range of ``[vehicle] C_L_trim`` (:class:`aeroassist.guidance.bank.BankControl`).
+C_L_TRIM_RANGE = (0.0, 5.0)
+#: The default trimmed lift coefficient (the feasible trim points of the report's case are
+#: 0.3-0.6: :mod:`aeroassist.guidance.bank`).
+DEFAULT_C_L_TRIM = 0.5
+
+
+def trim_from_mapping(data: Mapping[str, Any], source: str = "<config>") -> float | None:
+    """``[vehicle] C_L_trim`` of a parsed configuration (None when absent), validated.
+
+    The trimmed lift coefficient is not part of the problem: it is the bank-angle control's
+    (``--control bank``), which poses its own plan problem from it.
+    """
+    table = data.get("vehicle", {}) if isinstance(data, Mapping) else {}
+    if not isinstance(table, Mapping) or "C_L_trim" not in table:
+        return None
+    sec = _Section(source, "vehicle", table)
+    value = sec.number("C_L_trim")
+    try:
+        in_range("vehicle.C_L_trim", value, *C_L_TRIM_RANGE, lo_open=True)
+    except ValueError as exc:
+        raise ConfigError(_name_fields(source, str(exc), {"vehicle": sec})) from None
+    return value
+
+
+def load_trim(path: str | Path) -> float | None:
+    """``[vehicle] C_L_trim`` of the configuration file ``path`` (None when absent).
+
+    Raises
+    ------
+    ConfigError
+        If the file cannot be read or the value is not a number in (0, 5].
+    """
+    return trim_from_mapping(_read(path), source=str(path))
 
 
 def problem_from_mapping(data: Mapping[str, Any], source: str = "<config>") -> TransferProblem:
@@ -181,7 +225,8 @@ def problem_from_mapping(data: Mapping[str, Any], source: str = "<config>") -> T
     sections = {name: _Section(source, name, data.get(name, {})) for name in SECTIONS}
     earth = sections["earth"].build(Earth)
     atmosphere = _atmosphere(sections["atmosphere"])
-    vehicle = sections["vehicle"].build(Vehicle, defaults=REPORT_VEHICLE)
+    trim_from_mapping(data, source)  # validated here too: a bad value fails every command
+    vehicle = sections["vehicle"].build(Vehicle, defaults=REPORT_VEHICLE, skip=("C_L_trim",))
     heating = _heating(sections["heating"])
     entry = _boundary(sections["entry"], _REPORT_ENTRY)
     exit_ = _boundary(sections["exit"], _REPORT_EXIT)
@@ -240,9 +285,11 @@ class _Section:
             if key not in allowed:
                 raise self.error(key, f"not used {why}; remove it")
 
-    def build(self, cls: Callable[..., Any], defaults: Any = None, **fixed: Any) -> Any:
-        """``cls(**keys)`` with the section's numbers; the dataclass validates the ranges."""
-        kwargs = {k: self.number(k) for k in self.table if k not in fixed}
+    def build(self, cls: Callable[..., Any], defaults: Any = None, skip: tuple[str, ...] = (),
+              **fixed: Any) -> Any:
+        """``cls(**keys)`` with the section's numbers (not those in ``skip``); the dataclass
+        validates the ranges."""
+        kwargs = {k: self.number(k) for k in self.table if k not in fixed and k not in skip}
         if defaults is not None:
             base = {f.name: getattr(defaults, f.name) for f in dataclasses.fields(defaults)}
             kwargs = {**base, **kwargs}

@@ -54,6 +54,10 @@ KEY_HELP: dict[tuple[str, str], str] = {
     ("vehicle", "mass_to_area_kg_m2"): "mass over reference area m/S (S̄ = S/m, eq. 14)",
     ("vehicle", "C_L_min"): "lower bound of the lift coefficient (optional; none: unbounded)",
     ("vehicle", "C_L_max"): "upper bound of the lift coefficient (optional; none: unbounded)",
+    ("vehicle", "C_L_trim"): "trimmed lift coefficient of bank-angle control (`--control bank`; "
+                             "optional, default 0.5; `--cl-trim` overrides it): the vehicle "
+                             "flies C_L_trim and its drag C_D0 + K C_L_trim², the plan the "
+                             "vertical lift C_L_trim cos σ",
     ("heating", "model"): '"report" (Q̇ = A ρ^½ V³, eq. 29) or "sutton-graves"',
     ("heating", "A"): "report: the constant of eq. (29), W/cm² for ρ in kg/km³ and V in km/s",
     ("heating", "nose_radius_m"): "sutton-graves: nose radius, required",

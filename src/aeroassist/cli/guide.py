@@ -10,6 +10,7 @@ from typing import TextIO
 from .._argtypes import finite_float, positive_float
 from .._json import jsonable
 from ..constants import DEG
+from ..config import DEFAULT_C_L_TRIM
 from ._common import (
     EXIT_OK,
     PROG,
@@ -56,11 +57,14 @@ def _guidance_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--control", choices=("lift", "bank"), default="lift",
                         help="lift (default): the vehicle flies the commanded C_L; bank: it "
                              "flies --cl-trim and modulates the bank angle so that the vertical "
-                             "lift follows the plan, with bank reversals (needs --model full). "
-                             "Experimental: the plan does not yet model the trimmed drag, and "
-                             "the exit apogee misses the design's by ~500 km "
+                             "lift follows the plan, with bank reversals (needs --model full); "
+                             "the plan is posed with the trimmed vehicle's drag "
                              "(benchmarks/README.md)")
-    for opt, dflt, what in (("--cl-trim", 1.0, "trimmed lift coefficient C_L_trim, in (0, 5]"),
+    parser.add_argument("--cl-trim", metavar="X", type=finite_float, default=None,
+                        help="with --control bank: trimmed lift coefficient C_L_trim, in (0, 5] "
+                             "(default: the configuration's [vehicle] C_L_trim, else "
+                             f"{DEFAULT_C_L_TRIM:g})")
+    for opt, dflt, what in (
                             ("--bank-margin", 0.1, "the plan's |C_L| <= (1 - margin) C_L_trim, "
                                                    "margin in [0, 0.5]"),
                             ("--bank-rate", 20.0, "bank-rate limit, deg/s, in (0, 90]"),
@@ -82,8 +86,14 @@ def _bank_control(args: argparse.Namespace):
     if args.model != "full":
         raise UserError("--control bank: needs --model full (the planar equations have no "
                         "heading to bank into)")
+    trim = args.cl_trim
+    if trim is None and getattr(args, "config", None) is not None:
+        from ..config import load_trim
+
+        trim = load_trim(args.config)
     try:
-        return BankControl(C_L_trim=args.cl_trim, margin=args.bank_margin,
+        return BankControl(C_L_trim=DEFAULT_C_L_TRIM if trim is None else trim,
+                           margin=args.bank_margin,
                            max_rate_deg_s=args.bank_rate, max_accel_deg_s2=args.bank_accel,
                            corridor_entry_deg=args.corridor_entry,
                            corridor_exit_deg=args.corridor_exit)
@@ -119,11 +129,11 @@ def _navigation_model(args: argparse.Namespace):
 def _guidance_design(problem, law, out: TextIO, control=None):
     from ..guidance import design
 
-    if control is not None:  # the plan's lift bounds (BankControl.plan_problem)
-        problem = control.plan_problem(problem)
     biases = getattr(law, "biases", None)
     sys.stderr.write(f"{PROG}: nominal optimal pass{' and stored table' if biases else ''} "
                      f"(solved once, then loaded from the cache)\n")
+    if control is not None:  # the plan's vehicle: trimmed drag, bounded lift (BankControl)
+        return control.design(problem, table_biases=biases)
     return design(problem, table_biases=biases)
 
 

@@ -6,15 +6,31 @@ sigma about the Earth-relative velocity.  The vertical component ``C_L_trim cos(
 the flight-path equation (5) and the horizontal ``C_L_trim sin(sigma)`` the heading equation (6)
 (:func:`~aeroassist.dynamics.time_domain.full_rates`).
 
-**Vertical channel.**  The guidance plans (energy model, :mod:`.laws`) with the lift coefficient
-bounded to ``|C_L| <= (1 - margin) C_L_trim`` -- the margin (10 % by default: ``|cos sigma| <=
-0.9``, so ``|sin sigma| >= 0.44``) keeps lateral authority at every point of the plan -- and the
-truth flies ``|sigma| = arccos(C_L_plan / C_L_trim)``.  The plan's drag polar is the vehicle's:
-the plan does *not* know that a trimmed vehicle's drag does not fall with its vertical lift (a
-constant-drag plan makes the energy model's Hamiltonian linear in the control, a new control
-law; see the issue report in benchmarks/README.md).  The density estimator is given the drag
-the vehicle really flies (its coefficient at ``C_L_trim``), so the density it fits is not
-biased by that; the re-plans absorb the rest as a disturbance.
+**Vertical channel.**  A trimmed vehicle's drag is ``C_D(C_L_trim)`` whatever the bank; only
+its vertical lift ``u = C_L_trim cos(sigma)`` is the control.  The guidance plans (energy model,
+:mod:`.laws`) with the *plan's vehicle* (:meth:`BankControl.plan_vehicle`)
+
+    C_D'(u) = C_D0' + K' u^2,  K' = plan_K_fraction K,  C_D0' = C_D(C_L_trim) - K' C_L_trim^2,
+    |u| <= (1 - margin) C_L_trim,
+
+whose drag at ``u = C_L_trim`` is the vehicle's: the truth flies that polar at ``C_L_trim``, so
+it flies exactly the trimmed drag, and the density estimator models the measured drag with it.
+The plan's drag is the truth's minus ``K' (C_L_trim^2 - u^2)`` -- at most ``K' C_L_trim^2``
+(:meth:`BankControl.plan_drag_error_bound`; 0.035 = 8.8 % of C_D = 0.40 at the defaults, 1.7 %
+at the lift bound, where a bang-bang plan flies) -- a bias the re-plans absorb.  A small ``K'``
+makes the Hamiltonian nearly linear in ``u`` (the constant-drag optimum is bang-bang: lift down,
+then lift up, Lu et al. 2015, "Optimal aerocapture guidance"), which keeps the control law of the
+indirect machinery usable (``K' -> 0`` is its limit).  The margin (10 % by default:
+``|cos sigma| <= 0.9``, so ``|sin sigma| >= 0.44``) keeps lateral authority at every point of
+the plan; the truth flies ``|sigma| = arccos(u_plan / C_L_trim)``.
+
+**Trim point.**  The report's exit state (28) is reachable only at moderate trim: the drag of a
+high trim bleeds the energy before the vehicle can climb out.  Measured with the direct method
+(report case, c2bar = 1, K' = 0.01 K and 0.1 K, ``benchmarks/README.md``): C_L_trim = 0.3-0.6
+reach the exit (NLP converged); 0.7 and above do not (0.8, 1.0, 1.5: the exit energy is reached
+at 95.7-95.8 km altitude, below the top of the atmosphere at 127 km), nor 0.19, the best L/D
+(1.89; its lift bound 0.17 is too small).  The default ``C_L_trim = 0.5`` (C_D = 0.40,
+L/D = 1.25) is the middle of the feasible range.
 
 **Lateral channel: bank reversals** (the Apollo / HYPAS logic).  The lateral error is the
 out-of-plane angle of the inertial velocity, ``epsilon = asin(v_hat . n)``, ``n`` the unit normal
@@ -47,11 +63,14 @@ from typing import ClassVar
 import numpy as np
 
 from .._validate import in_range
+from ..config import C_L_TRIM_RANGE, DEFAULT_C_L_TRIM
 
 #: Names of the controls (``--control``).
 CONTROLS = ("lift", "bank")
 #: How the vertical channel follows the plan (:attr:`BankControl.vertical`).
 VERTICAL_MODES = ("lift", "lift-to-drag")
+#: The plan's induced-drag factor K' as a fraction of the vehicle's K (module docstring).
+DEFAULT_PLAN_K_FRACTION = 0.1
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,7 +96,7 @@ class BankControl:
         Period of the reversal logic, s, in (0, 10].
     """
 
-    C_L_trim: float = 1.0
+    C_L_trim: float = DEFAULT_C_L_TRIM
     margin: float = 0.1
     max_rate_deg_s: float = 20.0
     max_accel_deg_s2: float = 5.0
@@ -86,10 +105,11 @@ class BankControl:
     tau_s: float = 0.5
     lateral_interval_s: float = 1.0
     vertical: str = "lift"
+    plan_K_fraction: float = DEFAULT_PLAN_K_FRACTION
     name: ClassVar[str] = "bank"
 
     def __post_init__(self) -> None:
-        in_range("vehicle.C_L_trim", self.C_L_trim, 0.0, 5.0, lo_open=True)
+        in_range("vehicle.C_L_trim", self.C_L_trim, *C_L_TRIM_RANGE, lo_open=True)
         in_range("bank margin", self.margin, 0.0, 0.5)
         in_range("bank rate limit", self.max_rate_deg_s, 0.0, 90.0, lo_open=True, unit="deg/s")
         in_range(
@@ -111,6 +131,7 @@ class BankControl:
         )
         in_range("bank tau", self.tau_s, 0.0, 10.0, lo_open=True, unit="s")
         in_range("lateral interval", self.lateral_interval_s, 0.0, 10.0, lo_open=True, unit="s")
+        in_range("bank plan K fraction", self.plan_K_fraction, 0.0, 1.0, lo_open=True)
         if self.vertical not in VERTICAL_MODES:
             raise ValueError(
                 f"bank vertical = {self.vertical!r}: must be one of {', '.join(VERTICAL_MODES)}"
@@ -121,11 +142,36 @@ class BankControl:
         """The plan's bound on |C_L|: ``(1 - margin) C_L_trim``."""
         return (1.0 - self.margin) * self.C_L_trim
 
-    def plan_problem(self, problem):
-        """``problem`` with the plan's lift bounds ``[-plan_bound, plan_bound]`` (the design and
-        the re-planner solve it; the truth flies the vehicle of ``problem``)."""
+    def plan_vehicle(self, vehicle):
+        """The plan's vehicle of the trimmed ``vehicle`` (module docstring, *vertical channel*):
+        ``K' = plan_K_fraction K``, ``C_D0' = C_D(C_L_trim) - K' C_L_trim^2`` (so its drag at
+        ``C_L_trim``, the one the truth flies, is the vehicle's) and ``|C_L| <= plan_bound``."""
+        K = self.plan_K_fraction * vehicle.K
         b = self.plan_bound
-        return problem.replace(vehicle=dataclasses.replace(problem.vehicle, C_L_min=-b, C_L_max=b))
+        return dataclasses.replace(
+            vehicle, C_D0=vehicle.drag_coefficient(self.C_L_trim) - K * self.C_L_trim**2, K=K,
+            C_L_min=-b, C_L_max=b)
+
+    def plan_drag_error_bound(self, vehicle) -> float:
+        """The largest ``C_D(C_L_trim) - C_D'(u)`` over the plan's ``|u| <= plan_bound``:
+        ``K' C_L_trim^2`` (at u = 0; ``K' (C_L_trim^2 - plan_bound^2)`` at the bound), the plan
+        never over-estimates the drag."""
+        return self.plan_K_fraction * vehicle.K * self.C_L_trim**2
+
+    def plan_problem(self, problem):
+        """``problem`` with the plan's vehicle (:meth:`plan_vehicle`): the design and the
+        re-planner solve it, and the truth flies its polar at ``C_L_trim`` -- the trimmed
+        vehicle's drag."""
+        return problem.replace(vehicle=self.plan_vehicle(problem.vehicle))
+
+    def design(self, problem, *, table_biases=None):
+        """The guidance design of bank control: :func:`~aeroassist.guidance.design.design` of
+        :meth:`plan_problem` (cached like every design), the direct method's pass when the
+        indirect solve fails (``direct_fallback``: the plan is nearly bang-bang)."""
+        from .design import design
+
+        return design(self.plan_problem(problem), table_biases=table_biases,
+                      direct_fallback=table_biases is None)
 
     def corridor_rad(self, e: float, e1: float, e2: float) -> float:
         """Half-width of the lateral corridor at energy ``e``, rad (module docstring)."""
@@ -169,6 +215,7 @@ class BankControl:
             "tau_s": self.tau_s,
             "lateral_interval_s": self.lateral_interval_s,
             "vertical": self.vertical,
+            "plan_K_fraction": self.plan_K_fraction,
         }
 
 

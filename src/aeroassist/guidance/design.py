@@ -26,7 +26,7 @@ import numpy as np
 from .. import __version__
 from ..models.atmosphere import PerturbedAtmosphere
 from ..orbits import exit_delta_v2, final_orbit_altitude
-from ..solvers import solve
+from ..solvers import SolveError, Status, solve
 from ..solvers._core import quiet_failures
 from ..solvers.fast import CACHE_DIR
 
@@ -178,7 +178,7 @@ def _table(problem, nominal, biases, points) -> StoredTable:
 
 
 def design(problem, *, table_biases=None, table_points: int = DEFAULT_TABLE_POINTS,
-           cache: bool = True) -> GuidanceDesign:
+           cache: bool = True, direct_fallback: bool = False) -> GuidanceDesign:
     """Solve the nominal optimal pass (and the stored table when ``table_biases`` is given).
 
     Parameters
@@ -191,6 +191,12 @@ def design(problem, *, table_biases=None, table_points: int = DEFAULT_TABLE_POIN
         Energies per stored trajectory.
     cache : bool
         Load from / save to the disk cache.
+    direct_fallback : bool
+        When the indirect solve fails, take the direct method's pass (its NLP converged; the
+        time-domain re-integration of its open-loop C_L(e) may miss the exit -- a bang-bang
+        schedule, e.g. bank-angle control's plan, :mod:`.bank`) as the nominal, with its status
+        and message in ``meta`` (for a closed loop, whose re-plans correct the miss).  Not with
+        a table.
 
     Returns
     -------
@@ -216,8 +222,9 @@ def design(problem, *, table_biases=None, table_points: int = DEFAULT_TABLE_POIN
     # that includes them (it keys the per-process guidance objects and Monte Carlo stores).
     planar = problem.replace(orbits=dataclasses.replace(
         problem.orbits, inclination_rad=0.0, entry_latitude_rad=0.0, entry_ascending=True))
+    fb = "|direct-fallback" if direct_fallback else ""
     key = hashlib.sha256(
-        f"{problem_fingerprint(planar)}|{tb}|{table_points}|{_source_hash()}".encode()
+        f"{problem_fingerprint(planar)}|{tb}|{table_points}|{_source_hash()}{fb}".encode()
     ).hexdigest()[:20]
     fingerprint = key if planar == problem else hashlib.sha256(
         f"{key}|{problem_fingerprint(problem)}".encode()).hexdigest()[:20]
@@ -231,10 +238,21 @@ def design(problem, *, table_biases=None, table_points: int = DEFAULT_TABLE_POIN
                     d, problem=problem, fingerprint=fingerprint)
         except (OSError, pickle.UnpicklingError, EOFError, AttributeError):
             pass
+    indirect = None
     with quiet_failures():
-        nominal = solve(planar)
+        nominal = solve(planar, throw=not direct_fallback or tb is not None)
+        if not nominal.success:
+            from ..solvers.direct import solve_direct
+
+            indirect = nominal
+            nominal = solve_direct(planar, throw=False)
+            if nominal.status not in (Status.SUCCESS, Status.VERIFICATION_FAILED):
+                raise SolveError(nominal)
         table = None if tb is None else _table(planar, nominal, tb, int(table_points))
     d = _from_solution(nominal, planar, key, table)
+    if indirect is not None:  # the direct fallback: what failed and what the design is
+        d.meta.update(status=int(nominal.status), message=nominal.message,
+                      indirect_status=int(indirect.status), indirect_message=indirect.message)
     if cache:
         CACHE_DIR.mkdir(parents=True, exist_ok=True)
         buf = io.BytesIO()
