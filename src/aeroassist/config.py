@@ -59,10 +59,10 @@ __all__ = [
     "ConfigError",
     "dumps",
     "load_problem",
+    "load_trim",
     "problem_from_mapping",
     "problem_to_mapping",
     "trim_from_mapping",
-    "load_trim",
 ]
 
 

@@ -9,8 +9,8 @@ from typing import TextIO
 
 from .._argtypes import finite_float, positive_float
 from .._json import jsonable
-from ..constants import DEG
 from ..config import DEFAULT_C_L_TRIM
+from ..constants import DEG
 from ._common import (
     EXIT_OK,
     PROG,
