@@ -153,30 +153,36 @@ def test_bank_loop_respects_its_limits_on_a_step_command():
     assert sigma == pytest.approx(cmd, abs=1e-3)
 
 
-def _nominal_bank_flight(report_problem, inclination_deg, latitude_deg):
+#: The lateral channel's flights: trim 1.0 with the vehicle's own polar as the plan
+#: (plan_K_fraction = 1, the previous session's plan, which the closed loop re-plans); the
+#: default trimmed-drag plan does not fly the closed loop yet (see the xfail below).
+LATERAL = BankControl(C_L_trim=1.0, plan_K_fraction=1.0)
+
+
+def _nominal_bank_flight(report_problem, inclination_deg, latitude_deg, bank=LATERAL):
     p = report_problem.replace(
         orbits=Orbits(
             inclination_rad=math.radians(inclination_deg),
             entry_latitude_rad=math.radians(latitude_deg),
         )
     )
-    d = design(BANK.plan_problem(p))
-    assert d.summary["C_L_max"] <= BANK.plan_bound + 1e-9
-    assert d.summary["C_L_min"] >= -BANK.plan_bound - 1e-9
-    f = fly(d, ClosedLoop(), NOMINAL, settings=TruthSettings(model="full", control=BANK))
+    d = bank.design(p)
+    assert d.summary["C_L_max"] <= bank.plan_bound + 1e-9
+    assert d.summary["C_L_min"] >= -bank.plan_bound - 1e-9
+    f = fly(d, ClosedLoop(), NOMINAL, settings=TruthSettings(model="full", control=bank))
     return d, f
 
 
-def _check_bank_flight(d, f, inclination_deg):
+def _check_bank_flight(d, f, inclination_deg, bank=LATERAL):
     assert f.control == "bank"
     # the truth's bank loop kept its limits along the whole flight (the rate is a state; the
     # acceleration is measured as difference quotients of the integrated rate)
-    assert 0.0 < f.max_bank_rate_deg_s <= BANK.max_rate_deg_s * (1 + 1e-6)
-    assert 0.0 < f.max_bank_accel_deg_s2 <= BANK.max_accel_deg_s2 * (1 + 1e-6)
-    bank = np.asarray(f.trajectory["bank_deg"])
+    assert 0.0 < f.max_bank_rate_deg_s <= bank.max_rate_deg_s * (1 + 1e-6)
+    assert 0.0 < f.max_bank_accel_deg_s2 <= bank.max_accel_deg_s2 * (1 + 1e-6)
+    angle = np.asarray(f.trajectory["bank_deg"])
     cl = np.asarray(f.trajectory["C_L"])  # the vertical lift flown: C_L_trim cos(sigma)
-    assert cl == pytest.approx(BANK.C_L_trim * np.cos(np.radians(bank)), abs=1e-6)
-    assert f.reversals >= 1 and np.any(bank > 0) and np.any(bank < 0)
+    assert cl == pytest.approx(bank.C_L_trim * np.cos(np.radians(angle)), abs=1e-6)
+    assert f.reversals >= 1 and np.any(angle > 0) and np.any(angle < 0)
     assert f.outcome == "exit"
     assert f.target_inclination_deg == pytest.approx(inclination_deg, abs=1e-12)
     assert abs(f.exit_inclination_error_deg) < 0.05  # the lateral logic's corridor holds
@@ -184,18 +190,45 @@ def _check_bank_flight(d, f, inclination_deg):
 
 @pytest.fixture(scope="module")
 def prograde(report_problem):
-    """The nominal bank flight, equatorial prograde (design and flight)."""
+    """The nominal bank flight of the lateral channel, equatorial prograde."""
     return _nominal_bank_flight(report_problem, 0.0, 0.0)
 
 
+@pytest.mark.slow
+def test_bank_design_flies_the_trimmed_drag_to_the_exit_state(report_problem):
+    """The default bank design (C_L_trim = 0.5, K' = 0.1 K): the direct method's pass (the
+    indirect solve finds no starting point for the nearly bang-bang plan) reaches the exit
+    state (28) and the design's final orbit, within the plan's lift bound, nearly bang-bang;
+    the plan's drag along it is within the stated bound of the trimmed vehicle's."""
+    from aeroassist.models.vehicle import REPORT_VEHICLE
+
+    d = BANK.design(report_problem)
+    assert d.meta["method"] == "direct"
+    # the NLP converged; its open-loop C_L(e) re-integrated misses the exit (status 6)
+    assert d.meta["status"] == 6 and "re-integration" in d.meta["message"]
+    assert d.summary["exit_V"] == pytest.approx(8.0, abs=1e-6)
+    assert d.summary["exit_gamma"] == pytest.approx(0.01, abs=1e-6)
+    assert d.summary["final_altitude_km"] == pytest.approx(723.37, abs=0.01)
+    b = BANK.plan_bound
+    assert np.all(np.abs(d.C_L) <= b + 1e-9)
+    assert np.mean(np.abs(d.C_L) >= 0.95 * b) > 0.9  # bang-bang (measured 0.99)
+    err = REPORT_VEHICLE.drag_coefficient(BANK.C_L_trim) - d.problem.vehicle.drag_coefficient(
+        d.C_L
+    )
+    assert np.all(err >= -1e-12) and np.all(err <= BANK.plan_drag_error_bound(REPORT_VEHICLE))
+
+
+@pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured: nominal bank flight exits 482 km below the "
-    "design's apogee (241.4 km), dV2 +134 m/s: the plan's drag polar falls with "
-    "its C_L, the trimmed vehicle's drag does not (benchmarks/README.md)",
+    raises=RuntimeError,
+    reason="measured: the closed loop's re-planner (Hermite-Simpson Newton, solvers/fast.py) "
+    "does not converge on the trimmed-drag plan's nominal pass from the design: line search "
+    "fails at its first Newton iteration (residual 0.065 at K' = 0.1 K, 0.045 at 0.3 K); "
+    "benchmarks/README.md",
 )
-def test_bank_nominal_flight_hits_the_design_apogee(prograde):
-    d, f = prograde
+def test_bank_nominal_flight_hits_the_design_apogee(report_problem):
+    d, f = _nominal_bank_flight(report_problem, 0.0, 0.0, bank=BANK)
     assert abs(f.apogee_altitude_km - d.summary["final_altitude_km"]) < 1.0
     assert abs(f.delta_v2_error_km_s) < 0.5e-3
 

@@ -152,6 +152,8 @@ C_L_TRIM_RANGE = (0.0, 5.0)
 #: The default trimmed lift coefficient (the feasible trim points of the report's case are
 #: 0.3-0.6: :mod:`aeroassist.guidance.bank`).
 DEFAULT_C_L_TRIM = 0.5
+#: The default K'/K of bank control's plan (:class:`aeroassist.guidance.bank.BankControl`).
+DEFAULT_PLAN_K_FRACTION = 0.1
 
 
 def trim_from_mapping(data: Mapping[str, Any], source: str = "<config>") -> float | None:

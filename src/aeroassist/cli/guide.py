@@ -9,7 +9,7 @@ from typing import TextIO
 
 from .._argtypes import finite_float, positive_float
 from .._json import jsonable
-from ..config import DEFAULT_C_L_TRIM
+from ..config import DEFAULT_C_L_TRIM, DEFAULT_PLAN_K_FRACTION
 from ..constants import DEG
 from ._common import (
     EXIT_OK,
@@ -58,7 +58,8 @@ def _guidance_common_arguments(parser: argparse.ArgumentParser) -> None:
                         help="lift (default): the vehicle flies the commanded C_L; bank: it "
                              "flies --cl-trim and modulates the bank angle so that the vertical "
                              "lift follows the plan, with bank reversals (needs --model full); "
-                             "the plan is posed with the trimmed vehicle's drag "
+                             "the plan is posed with the trimmed vehicle's drag, which the closed "
+                             "loop's re-planner does not converge on yet "
                              "(benchmarks/README.md)")
     parser.add_argument("--cl-trim", metavar="X", type=finite_float, default=None,
                         help="with --control bank: trimmed lift coefficient C_L_trim, in (0, 5] "
@@ -67,6 +68,10 @@ def _guidance_common_arguments(parser: argparse.ArgumentParser) -> None:
     for opt, dflt, what in (
                             ("--bank-margin", 0.1, "the plan's |C_L| <= (1 - margin) C_L_trim, "
                                                    "margin in [0, 0.5]"),
+                            ("--bank-plan-k", DEFAULT_PLAN_K_FRACTION,
+                             "the plan's induced-drag factor K' as a fraction of K, in (0, 1] "
+                             "(C_D0' = C_D(C_L_trim) - K' C_L_trim^2: the plan's drag at "
+                             "C_L_trim is the vehicle's)"),
                             ("--bank-rate", 20.0, "bank-rate limit, deg/s, in (0, 90]"),
                             ("--bank-accel", 5.0, "bank-acceleration limit, deg/s^2, in (0, 90]"),
                             ("--corridor-entry", 0.5, "lateral corridor half-width at the entry "
@@ -93,12 +98,13 @@ def _bank_control(args: argparse.Namespace):
         trim = load_trim(args.config)
     try:
         return BankControl(C_L_trim=DEFAULT_C_L_TRIM if trim is None else trim,
-                           margin=args.bank_margin,
+                           margin=args.bank_margin, plan_K_fraction=args.bank_plan_k,
                            max_rate_deg_s=args.bank_rate, max_accel_deg_s2=args.bank_accel,
                            corridor_entry_deg=args.corridor_entry,
                            corridor_exit_deg=args.corridor_exit)
     except ValueError as exc:
         names = {"vehicle.C_L_trim": "--cl-trim", "bank margin": "--bank-margin",
+                 "bank plan K fraction": "--bank-plan-k",
                  "bank rate limit": "--bank-rate", "bank acceleration limit": "--bank-accel",
                  "corridor at entry": "--corridor-entry", "corridor at exit": "--corridor-exit"}
         text = str(exc)

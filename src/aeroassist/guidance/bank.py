@@ -24,11 +24,19 @@ indirect machinery usable (``K' -> 0`` is its limit).  The margin (10 % by defau
 ``|cos sigma| <= 0.9``, so ``|sin sigma| >= 0.44``) keeps lateral authority at every point of
 the plan; the truth flies ``|sigma| = arccos(u_plan / C_L_trim)``.
 
+**Status (measured, benchmarks/README.md).**  The design of the trimmed-drag plan is the direct
+method's pass (:meth:`BankControl.design`; the indirect solve finds no starting point), which
+reaches the exit state (28).  The closed loop's re-planner does not yet converge on it (line
+search fails at its first Newton iteration), so ``--control bank`` at the defaults stops with
+that error; ``plan_K_fraction = 1`` (the vehicle's own polar, whose drag falls with the lift:
+the previous session's plan) flies, with the lateral channel below, but misses the design's
+exit by hundreds of km at ``C_L_trim = 1``.
+
 **Trim point.**  The report's exit state (28) is reachable only at moderate trim: the drag of a
 high trim bleeds the energy before the vehicle can climb out.  Measured with the direct method
 (report case, c2bar = 1, K' = 0.01 K and 0.1 K, ``benchmarks/README.md``): C_L_trim = 0.3-0.6
 reach the exit (NLP converged); 0.7 and above do not (0.8, 1.0, 1.5: the exit energy is reached
-at 95.7-95.8 km altitude, below the top of the atmosphere at 127 km), nor 0.19, the best L/D
+at 102.6, 95.8, 95.7 km altitude, below the top of the atmosphere at 127 km), nor 0.19, the best L/D
 (1.89; its lift bound 0.17 is too small).  The default ``C_L_trim = 0.5`` (C_D = 0.40,
 L/D = 1.25) is the middle of the feasible range.
 
@@ -63,14 +71,12 @@ from typing import ClassVar
 import numpy as np
 
 from .._validate import in_range
-from ..config import C_L_TRIM_RANGE, DEFAULT_C_L_TRIM
+from ..config import C_L_TRIM_RANGE, DEFAULT_C_L_TRIM, DEFAULT_PLAN_K_FRACTION
 
 #: Names of the controls (``--control``).
 CONTROLS = ("lift", "bank")
 #: How the vertical channel follows the plan (:attr:`BankControl.vertical`).
 VERTICAL_MODES = ("lift", "lift-to-drag")
-#: The plan's induced-drag factor K' as a fraction of the vehicle's K (module docstring).
-DEFAULT_PLAN_K_FRACTION = 0.1
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,6 +100,11 @@ class BankControl:
         Time constant of the bank-rate loop, s, in (0, 10].
     lateral_interval_s : float
         Period of the reversal logic, s, in (0, 10].
+    vertical : str
+        ``"lift"`` (default) or ``"lift-to-drag"`` (:meth:`bank_magnitude`).
+    plan_K_fraction : float
+        The plan's ``K'/K``, in (0, 1] (module docstring; 1 is the vehicle's own polar, the plan
+        of the previous session whose drag falls with its lift).
     """
 
     C_L_trim: float = DEFAULT_C_L_TRIM
