@@ -82,7 +82,8 @@ def test_cl_trim_comes_from_the_flag_then_the_config_then_the_default(tmp_path):
     cfg = tmp_path / "t.toml"
     cfg.write_text("[vehicle]\nC_L_trim = 0.4\n")
     base = {"control": "bank", "model": "full", "bank_margin": 0.1, "bank_rate": 20.0,
-            "bank_accel": 5.0, "corridor_entry": 0.5, "corridor_exit": 0.02}
+            "bank_accel": 5.0, "corridor_entry": 0.5, "corridor_exit": 0.02,
+            "bank_plan_k": 0.1}
     assert _bank_control(argparse.Namespace(**base, cl_trim=None, config=None)).C_L_trim == 0.5
     assert _bank_control(argparse.Namespace(**base, cl_trim=None, config=cfg)).C_L_trim == 0.4
     assert _bank_control(argparse.Namespace(**base, cl_trim=0.3, config=cfg)).C_L_trim == 0.3
@@ -224,7 +225,8 @@ def test_bank_design_flies_the_trimmed_drag_to_the_exit_state(report_problem):
     raises=RuntimeError,
     reason="measured: the closed loop's re-planner (Hermite-Simpson Newton, solvers/fast.py) "
     "does not converge on the trimmed-drag plan's nominal pass from the design: line search "
-    "fails at its first Newton iteration (residual 0.065 at K' = 0.1 K, 0.045 at 0.3 K); "
+    "fails at its first Newton iteration (residual 0.065 at K' = 0.1 K, 0.045 at 0.3 K, "
+    "0.128 at K' = K with |C_L| <= 0.45: the direct design); "
     "benchmarks/README.md",
 )
 def test_bank_nominal_flight_hits_the_design_apogee(report_problem):

@@ -27,8 +27,9 @@ the plan; the truth flies ``|sigma| = arccos(u_plan / C_L_trim)``.
 **Status (measured, benchmarks/README.md).**  The design of the trimmed-drag plan is the direct
 method's pass (:meth:`BankControl.design`; the indirect solve finds no starting point), which
 reaches the exit state (28).  The closed loop's re-planner does not yet converge on it (line
-search fails at its first Newton iteration), so ``--control bank`` at the defaults stops with
-that error; ``plan_K_fraction = 1`` (the vehicle's own polar, whose drag falls with the lift:
+search fails at its first Newton iteration, also for ``plan_K_fraction = 1`` at this trim:
+it follows the tight lift bound and the direct design), so ``--control bank`` at the defaults
+stops with that error; ``plan_K_fraction = 1`` (the vehicle's own polar, whose drag falls with the lift:
 the previous session's plan) flies, with the lateral channel below, but misses the design's
 exit by hundreds of km at ``C_L_trim = 1``.
 
