@@ -29,9 +29,9 @@ method's pass (:meth:`BankControl.design`; the indirect solve finds no starting 
 reaches the exit state (28).  The closed loop's re-planner does not yet converge on it (line
 search fails at its first Newton iteration, also for ``plan_K_fraction = 1`` at this trim:
 it follows the tight lift bound and the direct design), so ``--control bank`` at the defaults
-stops with that error; ``plan_K_fraction = 1`` (the vehicle's own polar, whose drag falls with the lift:
-the previous session's plan) flies, with the lateral channel below, but misses the design's
-exit by hundreds of km at ``C_L_trim = 1``.
+stops with that error.  ``C_L_trim = 1`` with ``plan_K_fraction = 1`` (the vehicle's own
+polar, whose drag falls with the lift: the previous session's plan, an indirect design) flies,
+with the lateral channel below, but misses the design's exit by hundreds of km.
 
 **Trim point.**  The report's exit state (28) is reachable only at moderate trim: the drag of a
 high trim bleeds the energy before the vehicle can climb out.  Measured with the direct method
