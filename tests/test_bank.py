@@ -205,8 +205,10 @@ def test_bank_design_flies_the_trimmed_drag_to_the_exit_state(report_problem):
 
     d = BANK.design(report_problem)
     assert d.meta["method"] == "direct"
-    # the NLP converged; its open-loop C_L(e) re-integrated misses the exit (status 6)
-    assert d.meta["status"] == 6 and "re-integration" in d.meta["message"]
+    # the NLP converged to a relaxed optimum (status 14: inside the plan polar's convex hull,
+    # vertical lift between the bounds at their drag, which a rolling vehicle flies); its
+    # C_L(e) flown on the plan's polar misses the exit
+    assert d.meta["status"] == 14 and "chattering" in d.meta["message"]
     assert d.summary["exit_V"] == pytest.approx(8.0, abs=1e-6)
     assert d.summary["exit_gamma"] == pytest.approx(0.01, abs=1e-6)
     assert d.summary["final_altitude_km"] == pytest.approx(723.37, abs=0.01)
@@ -223,11 +225,12 @@ def test_bank_design_flies_the_trimmed_drag_to_the_exit_state(report_problem):
 @pytest.mark.xfail(
     strict=True,
     raises=RuntimeError,
-    reason="measured: the closed loop's re-planner (Hermite-Simpson Newton, solvers/fast.py) "
-    "does not converge on the trimmed-drag plan's nominal pass from the design: line search "
-    "fails at its first Newton iteration (residual 0.065 at K' = 0.1 K, 0.045 at 0.3 K, "
-    "0.128 at K' = K with |C_L| <= 0.45: the direct design); "
-    "benchmarks/README.md",
+    reason="measured: the closed loop's re-planner does not converge on the trimmed-drag "
+    "plan's nominal pass from the design: line search fails at its first Newton iteration "
+    "(residual 0.065 at K' = 0.1 K, 0.045 at 0.3 K, 0.128 at K' = K with |C_L| <= 0.45: the "
+    "direct design, a bang-bang / relaxed optimum; a collocation Newton with the law's jumps "
+    "between the bounds has no sensitivity of the states to the co-states but through the "
+    "switch locations, which need to be unknowns); benchmarks/README.md",
 )
 def test_bank_nominal_flight_hits_the_design_apogee(report_problem):
     d, f = _nominal_bank_flight(report_problem, 0.0, 0.0, bank=BANK)

@@ -246,7 +246,10 @@ def design(problem, *, table_biases=None, table_points: int = DEFAULT_TABLE_POIN
 
             indirect = nominal
             nominal = solve_direct(planar, throw=False)
-            if nominal.status not in (Status.SUCCESS, Status.VERIFICATION_FAILED):
+            # RELAXED_CONTROL: the optimum flies vertical lift between the bounds at the
+            # bounds' drag (a chattering C_L) -- what a bank-angle vehicle flies by rolling
+            if nominal.status not in (Status.SUCCESS, Status.VERIFICATION_FAILED,
+                                      Status.RELAXED_CONTROL):
                 raise SolveError(nominal)
         table = None if tb is None else _table(planar, nominal, tb, int(table_points))
     d = _from_solution(nominal, planar, key, table)

@@ -22,8 +22,8 @@ density factor absorbs because the estimator divides the measured drag by the mo
 by the re-plans as a disturbance.  Measured on nominal flights (re-plan every 5 s): exits within
 0.11 km of the design's apogee and 0.013 m/s of its ΔV2 prograde, retrograde and at 51.6 deg
 with the engine re-planner (no failed update; the fast one: 0.095 km, 0.009 m/s, 5 failed
-updates of 200; ``tests/test_guidance.py``); the open loop (the nominal C_L(e) on the inertial energy) skips
-out prograde and at 51.6 deg (127 and 102 m/s of ΔV2) and falls retrograde.
+updates of 200; ``tests/test_guidance.py``); the open loop (the nominal C_L(e) on the
+inertial energy) skips out prograde and at 51.6 deg (127 and 102 m/s of ΔV2) and falls retrograde.
 
 A law is configuration only; :meth:`guide` makes a :class:`Guide` for one flight from a
 :class:`GuidanceContext` (the per-process objects: the compiled re-planner, the nominal plan, the
