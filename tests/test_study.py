@@ -346,3 +346,40 @@ def test_progress_bar_on_a_terminal_and_off():
     bar.update(done)
     bar.close()
     assert quiet.getvalue() == ""
+
+
+# -- --cl-trust: the direct method's trust box, validated like `aeroassist solve --cl-trust` -------
+@pytest.mark.parametrize("value, says", [("0", "must be > 0"), ("200", "must be <= 100"),
+                                         ("nan", "--cl-trust")])
+def test_study_cl_trust_bad_values_are_one_line_errors(value, says, tmp_path, capsys):
+    status = main(["study", "--cl-trust", value, "--out", str(tmp_path / "out")])
+    out, err = capsys.readouterr()
+    assert status == 2 and out == ""
+    assert len(err.splitlines()) == 1 and err.startswith("aeroassist: error: ")
+    assert says in err and "Traceback" not in err
+
+
+def test_study_cl_trust_reaches_the_direct_method(monkeypatch, tmp_path):
+    """The option is the case options' cl_trust, and solve_direct receives it."""
+    import aeroassist.solvers.direct
+    import aeroassist.study.runner
+
+    seen = []
+
+    def fake_direct(problem, **kw):
+        seen.append(kw["cl_trust"])
+        return _failed_solution(problem, "direct")
+
+    monkeypatch.setattr(aeroassist.solvers.direct, "solve_direct", fake_direct)
+    monkeypatch.setattr(aeroassist.study.runner, "_direct_time_solver", lambda: None)
+    import aeroassist.solvers
+
+    monkeypatch.setattr(aeroassist.solvers, "solve",
+                        lambda problem, method="collocation", **kw:
+                        _failed_solution(problem, method))
+    status = main(["study", "--groups", "unbounded", "--c2", "1", "--coarse", "--cl-trust",
+                   "4.5", "--out", str(tmp_path), "--vector", "none", "--quiet"])
+    assert status == 1  # every solve failed (the fakes)
+    assert seen and all(v == 4.5 for v in seen)
+    with pytest.raises(ValueError, match="cl_trust"):
+        SolveOptions(cl_trust=101.0)

@@ -72,6 +72,10 @@ def _study_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--coarse", action="store_true",
                         help="quick, coarse settings (direct mesh 30, tolerance 1e-6): for "
                              "trying things out, not for results")
+    parser.add_argument("--cl-trust", metavar="X", type=positive_float, default=None,
+                        help="the direct method's initial trust box |C_L| <= X of the cases "
+                             "without C_L bounds (default 3, at most 100); it grows where the "
+                             "Hamiltonian's minimiser lies beyond it")
     parser.add_argument("--vector", choices=("svg", "pdf", "none"), default="svg",
                         help="vector copy of every figure besides the PNG (default svg)")
     parser.add_argument("--dpi", metavar="N", type=int, default=110,
@@ -101,7 +105,16 @@ def _study(args: argparse.Namespace, out: TextIO) -> int:
         bounds = (args.cl_bounds[0], args.cl_bounds[1])
     if not 1 <= args.dpi <= 600:
         raise UserError(f"--dpi {args.dpi}: must be in 1..600")
-    options = SolveOptions.coarse() if args.coarse else SolveOptions()
+    trust = {}
+    if args.cl_trust is not None:
+        from ..solvers.direct import Direct
+
+        cap = Direct().cl_trust_max
+        if args.cl_trust > cap:  # the direct method's own check, said as a one-line error
+            raise UserError(f"--cl-trust {args.cl_trust:g}: must be <= {cap:g} (the largest "
+                            "trust box of the direct method)")
+        trust["cl_trust"] = float(args.cl_trust)
+    options = SolveOptions.coarse(**trust) if args.coarse else SolveOptions(**trust)
     energy_groups = [g for g in groups if g != "plane-change"]
     cases = (default_cases(base, c2_values=args.c2, cl_bounds=bounds,
                            qdot_fraction=args.qdot_fraction, groups=energy_groups,

@@ -111,7 +111,6 @@ import numpy as np
 
 from .._argtypes import count, nonnegative_float, positive_float
 from ..dynamics.energy_domain import energy_model
-from ..dynamics.time_domain import simulate
 from .mesh import (
     ACTIVE_CL,
     active_runs,
@@ -124,7 +123,7 @@ from .mesh import (
 from .nlp import BlockNLP, ipopt_status
 from .radau import Radau
 from .result import Solution, SolveError, Status, message_for
-from .verification import VerificationTolerances
+from .verification import VerificationTolerances, fly_schedule
 
 __all__ = [
     "CollocationSchedule",
@@ -322,6 +321,9 @@ _REACH_TOL = 1e-3
 #: lowest peak (see _DirectSolve._lowest_peak)
 _MINMAX_J_WEIGHT = 1e-2
 _MINMAX_CONTINUATION = (1e-3, 1e-4, 1e-5)
+#: the lowest-peak continuation stops when a step moves the peak by less than _MINMAX_SETTLED
+#: (relative), and returns the pass of the largest weight within _MINMAX_SELECT of the last
+_MINMAX_SETTLED, _MINMAX_SELECT = 5e-8, 1e-7
 
 
 def _lift_decomposition(F: ca.Function, e, x, C_D0: float, K: float):
@@ -1087,8 +1089,12 @@ class _DirectSolve:
         C_L bounds: J rises by ~30 per W/cm^2) w = 1e-2 over-estimates the lowest peak by ~1e-4
         (relative); the peak settles to 1e-8 by w = 1e-5.  Where the lowest peak is a corner of
         J*(peak) (with C_L in [-1, 1] the J-optimal pass already has it) every w gives it.  The
-        pass returned is the one of largest w whose peak is within 1e-7 of the settled value:
-        smaller weights leave the rest of the pass loosely determined.
+        continuation stops once a step moves the peak by less than 5e-8 (relative): the peak
+        has settled.  The pass returned is the one of largest w whose peak is within 1e-7 of the
+        settled value: smaller weights leave the rest of the pass loosely determined.  (J of
+        that pass is ill-conditioned: with the slope above, 1e-9 in the peak is ~1e-5 in J;
+        passes of equal min-max objective to IPOPT's tolerance, on other meshes or from other
+        starts, differ in J by up to 2e-5, relative, for c2bar = 1 without C_L bounds.)
         """
         path = [(self.weight, res)]
         for w in _MINMAX_CONTINUATION:
@@ -1099,11 +1105,14 @@ class _DirectSolve:
             path.append((w, nxt))
             s_old, s_new = res.arrays()[4], nxt.arrays()[4]
             res = nxt
-            if abs(s_new - s_old) <= 1e-8 * abs(s_new):
+            # settled: a tenfold smaller weight moved the peak by less than half the selection
+            # tolerance below (with C_L in [-1, 1] the first step already does, and the two
+            # further weights cost ~3x the rest of the solve)
+            if abs(s_new - s_old) <= _MINMAX_SETTLED * abs(s_new):
                 break
         s_final = path[-1][1].arrays()[4]
         for w, r in path:
-            if abs(r.arrays()[4] - s_final) <= 1e-7 * abs(s_final):
+            if abs(r.arrays()[4] - s_final) <= _MINMAX_SELECT * abs(s_final):
                 self.weight = w
                 return r
         return res  # pragma: no cover - the last entry always qualifies
@@ -1447,6 +1456,24 @@ class CollocationSchedule:
             c = min(max(c, self.bounds[0]), self.bounds[1])
         return c
 
+    def expression(self, x):
+        """C_L at a CasADi expression ``x`` (SX or MX): the same clamped, clipped polynomials as
+        piecewise-constant coefficients (:func:`casadi.pw_const`), for compiled integrators."""
+        xs = ca.SX.sym("x")
+        xc = ca.fmin(ca.fmax(xs, float(self.x[0])), float(self.x[-1]))
+        inner = ca.DM(self.x[1:-1])
+
+        def piecewise(values):
+            return ca.pw_const(xc, inner, ca.DM(np.asarray(values, dtype=float)))
+
+        s = (xc - piecewise(self.x[:-1])) * piecewise(1.0 / np.diff(self.x))
+        c = 0.0
+        for j in range(self.coeffs.shape[1]):
+            c = c * s + piecewise(self.coeffs[:, j])
+        if self.bounds is not None:
+            c = ca.fmin(ca.fmax(c, float(self.bounds[0])), float(self.bounds[1]))
+        return ca.Function("collocation_schedule", [xs], [c])(x)
+
     def __call__(self, x):
         if np.ndim(x) == 0:
             return self._scalar(float(x))
@@ -1466,67 +1493,55 @@ def verify_schedule(problem, sched, flight_time_s: float,
     """Fly ``sched`` = C_L(e) in the time domain (planar (7)-(9), from the entry state) and
     measure the exit misses and the path limits of ``problem`` along the flight.
 
-    Returns a dict: ``exit_V_error`` (km/s), ``exit_gamma_error`` (rad) and
-    ``exit_radius_error_km`` at the energy e2 (or at the end of the flight if it never reaches
-    e2), ``path_violation`` (relative excess per limit, on a 0.1 s resampling), ``passed`` and
+    The flight is :func:`~aeroassist.solvers.verification.fly_schedule` (compiled CVODES, rtol
+    = atol = 1e-12, the schedule's polynomials as CasADi expressions; scipy's DOP853 through a
+    Python right-hand side took ~3 s per flight in the study), on a grid of at most 0.1 s up to
+    1.3 times ``flight_time_s``.
+
+    Returns a dict: the keys of ``fly_schedule`` (``exit_V_error`` (km/s), ``exit_gamma_error``
+    (rad) and ``exit_radius_error_km`` at the energy e2, ``time_domain_J`` (30), the path
+    extremes), ``path_violation`` (relative excess per limit over the grid), ``passed`` and
     ``failures``.
     """
     pr = problem
     tol = tolerances
     T = float(flight_time_s)
-    sim = simulate(pr, sched, t_max=max(3000.0, 3.0 * T), rtol=1e-11, atol=1e-12,
-                   max_step=2.0, dense=True)
-    out: dict[str, Any] = {"time_domain_status": sim.status,
-                           "time_domain_flight_time_s": sim.flight_time_s,
-                           "control_interpolation": type(sched).__name__}
-    e2 = pr.e2
-    if sim.e[-1] >= e2 and sim.e[0] < e2:  # the state where e reaches e2
-        i = int(np.argmax(sim.e >= e2))
-        sol = sim.extra["sol"]
-        from scipy.optimize import brentq
+    from ._core import quiet_failures
 
-        mu = pr.earth.mu_km3_s2
-
-        def de(t):
-            y = sol(t)
-            return mu / y[0] - 0.5 * y[1] ** 2 - e2
-
-        t_star = brentq(de, sim.t[max(i - 1, 0)], sim.t[i], xtol=1e-12) if i > 0 else sim.t[0]
-        r2, V2, g2 = sol(t_star)[:3]
-    else:
-        r2, V2, g2 = sim.exit_state
-    out["exit_V_error"] = float(V2 - pr.exit.speed_km_s)
-    out["exit_gamma_error"] = float(g2 - pr.exit.gamma_rad)
-    out["exit_radius_error_km"] = float(r2 - pr.top_radius_km)
-    # path limits on a fine resampling of the re-integration
-    tt = np.linspace(sim.t[0], sim.t[-1], max(2000, int(sim.flight_time_s / 0.1)))
-    Y = sim.extra["sol"](tt)
-    from ..dynamics.time_domain import time_functions
-
-    fns = time_functions(pr)
-    C = np.asarray(sched(pr.earth.mu_km3_s2 / Y[0] - 0.5 * Y[1] ** 2), dtype=float)
-    _, hh, qd, ld, qq, _ = (np.asarray(v).ravel() for v in fns.path(Y[0][None, :],
-                                                                     Y[1][None, :], C[None, :]))
+    t_max = max(1.3 * T, T + 30.0)
+    try:
+        with quiet_failures():  # a failing flight's C-level dump is not shown; it is a miss
+            fly = fly_schedule(pr, sched.expression, (float(sched.x[0]), float(sched.x[-1])),
+                               t_max, rtol=1e-12, atol=1e-12, n_grid=max(2000, int(t_max / 0.1)))
+    except RuntimeError as exc:
+        nan = math.nan
+        fly = {"exit_V_error": math.inf, "exit_gamma_error": math.inf,
+               "exit_radius_error_km": math.inf, "time_domain_status": f"failed ({exc})",
+               "time_domain_flight_time_s": nan, "time_domain_peak_qdot_w_cm2": nan,
+               "time_domain_peak_load_g": nan, "time_domain_peak_dynamic_pressure_kpa": nan,
+               "time_domain_min_altitude_km": nan}
+    out: dict[str, Any] = {**fly, "control_interpolation": type(sched).__name__}
+    qd_max, ld_max = fly["time_domain_peak_qdot_w_cm2"], fly["time_domain_peak_load_g"]
+    qq_max, h_min = fly["time_domain_peak_dynamic_pressure_kpa"], fly["time_domain_min_altitude_km"]
     lim = pr.limits
     viol = {}
     if lim.qdot_max_w_cm2 is not None:
-        viol["qdot_max"] = float(np.max(qd) / lim.qdot_max_w_cm2 - 1.0)
+        viol["qdot_max"] = float(qd_max / lim.qdot_max_w_cm2 - 1.0)
     if lim.load_max_g is not None:
-        viol["load_max"] = float(np.max(ld) / lim.load_max_g - 1.0)
+        viol["load_max"] = float(ld_max / lim.load_max_g - 1.0)
     if lim.dynamic_pressure_max_kpa is not None:
-        viol["dynamic_pressure_max"] = float(np.max(qq) / lim.dynamic_pressure_max_kpa - 1.0)
+        viol["dynamic_pressure_max"] = float(qq_max / lim.dynamic_pressure_max_kpa - 1.0)
     if lim.min_altitude_km is not None:
-        viol["min_altitude"] = float((lim.min_altitude_km - np.min(hh))
+        viol["min_altitude"] = float((lim.min_altitude_km - h_min)
                                      / max(lim.min_altitude_km, 1.0))
     out["path_violation"] = viol
     out["max_path_violation"] = max([0.0, *viol.values()])
-    out["time_domain_peak_qdot_w_cm2"] = float(np.max(qd))
-    out["time_domain_peak_load_g"] = float(np.max(ld))
     out["tolerances"] = {"exit_V_km_s": tol.exit_V_km_s, "exit_gamma_rad": tol.exit_gamma_rad,
                          "path_relative": tol.path_relative}
     bad = []
-    if sim.status != "exit" and not sim.e[-1] >= e2:
-        bad.append(f"the re-integration ended by {sim.status} before e2")
+    if fly["time_domain_status"] != "energy":
+        bad.append(f"the re-integration did not reach e2 within {t_max:.4g} s "
+                   f"({fly['time_domain_status']})")
     if not abs(out["exit_V_error"]) <= tol.exit_V_km_s:
         bad.append(f"exit V error {out['exit_V_error']:.3g} km/s")
     if not abs(out["exit_gamma_error"]) <= tol.exit_gamma_rad:

@@ -233,25 +233,50 @@ def reflight(problem, e, Z, *, rtol: float = 1e-12, atol: float = 1e-12, n_grid:
     """Fly the planar time-domain equations (7)-(9) with the solution's C_L(e): CVODES on CasADi
     expressions (no Python right-hand side), stopped where the energy reaches e2.
 
-    The equations of motion are :func:`~aeroassist.dynamics.time_domain.planar_rates` (the
-    time-domain model, not the energy-domain residual any solver drives to zero); ``C_L(e)`` is
-    the control law (the one definition of
+    ``C_L(e)`` is the control law (the one definition of
     :class:`~aeroassist.ocp.hamiltonian.OptimalControlModel`) at ``z(e)`` from a cubic B-spline
     through the solution's samples ``e`` (n,), ``Z`` (4, n), as :class:`CostateTrajectory` does
-    with a Hermite spline.  The cost (30), ``int (c1 Qdot^2 + c2 D/m) dt`` with c1, c2 of (33),
-    is a quadrature of the same integration.  The flight is integrated on a time grid of
-    ``n_grid`` steps to the first sample past e2 (time scaled by a parameter T), then from the
-    last sample before it with the remaining time found by the Illinois secant method on
-    ``e(t) = e2``.  (~30 ms; scipy's DOP853 through a Python right-hand side took ~0.8 s,
-    4,145 calls.)
+    with a Hermite spline; the flight is :func:`fly_schedule` up to 1.3 times the solution's
+    flight time.  (~30 ms; scipy's DOP853 through a Python right-hand side took ~0.8 s, 4,145
+    calls.)
+
+    Returns
+    -------
+    dict
+        As :func:`fly_schedule`.
+    """
+    import casadi as ca
+
+    m = ocp_model(problem)
+    e = np.asarray(e, dtype=float)
+    keep = np.concatenate([[True], np.diff(e) > 0.0])
+    e, Z = e[keep], np.asarray(Z, dtype=float)[:, keep]
+    z_of_e = ca.interpolant("z_of_e", "bspline", [e.tolist()], Z.T.ravel().tolist())
+    return fly_schedule(problem, lambda ec: m.control(ec, z_of_e(ec)), (float(e[0]), float(e[-1])),
+                        1.3 * _flight_time_guess(m, e, Z), rtol=rtol, atol=atol, n_grid=n_grid)
+
+
+def fly_schedule(problem, control, e_range: tuple[float, float], t_max: float, *,
+                 rtol: float = 1e-12, atol: float = 1e-12, n_grid: int = 2000) -> dict:
+    """Fly the planar time-domain equations (7)-(9) from the entry state with ``C_L =
+    control(e)`` (a CasADi expression builder of the energy, clamped to ``e_range``): CVODES on
+    CasADi expressions, stopped where the energy reaches e2.
+
+    The equations of motion are :func:`~aeroassist.dynamics.time_domain.planar_rates` (the
+    time-domain model, not the energy-domain residual any solver drives to zero).  The cost (30),
+    ``int (c1 Qdot^2 + c2 D/m) dt`` with c1, c2 of (33), is a quadrature of the same
+    integration.  The flight is integrated on a time grid of ``n_grid`` steps over ``[0,
+    t_max]`` (time scaled by a parameter T) to the first sample past e2, then from the last
+    sample before it with the remaining time found by the Illinois secant method on ``e(t) =
+    e2``.
 
     Returns
     -------
     dict
         ``exit_V_error``, ``exit_gamma_error``, ``exit_radius_error_km`` (at e2),
-        ``time_domain_status`` (``"energy"``: e2 reached; ``"time"``: not within 1.3 times the
-        solution's flight time), ``time_domain_flight_time_s``, ``time_domain_J`` (30), and the
-        extremes over the grid (a parabola through the extreme sample and its neighbours)
+        ``time_domain_status`` (``"energy"``: e2 reached; ``"time"``: not within ``t_max``),
+        ``time_domain_flight_time_s``, ``time_domain_J`` (30), and the extremes over the grid (a
+        parabola through the extreme sample and its neighbours)
         ``time_domain_peak_qdot_w_cm2``, ``time_domain_min_altitude_km``,
         ``time_domain_peak_load_g``, ``time_domain_peak_dynamic_pressure_kpa``.
     """
@@ -260,18 +285,13 @@ def reflight(problem, e, Z, *, rtol: float = 1e-12, atol: float = 1e-12, n_grid:
     from ..dynamics.time_domain import aerodynamics, planar_rates
     from ._core import QUIET
 
-    m = ocp_model(problem)
-    e = np.asarray(e, dtype=float)
-    keep = np.concatenate([[True], np.diff(e) > 0.0])
-    e, Z = e[keep], np.asarray(Z, dtype=float)[:, keep]
     mu = problem.earth.mu_km3_s2
-    z_of_e = ca.interpolant("z_of_e", "bspline", [e.tolist()], Z.T.ravel().tolist())
     x = ca.MX.sym("x", 3)  # r, V, gamma
     T = ca.MX.sym("T")
     r, V, g = x[0], x[1], x[2]
     ex = mu / r - 0.5 * V * V  # eq. (16), (18)
-    ec = ca.fmin(ca.fmax(ex, float(e[0])), float(e[-1]))
-    C_L = m.control(ec, z_of_e(ec))
+    ec = ca.fmin(ca.fmax(ex, float(e_range[0])), float(e_range[1]))
+    C_L = control(ec)
     rdot, Vdot, gdot = planar_rates(problem, r, V, g, C_L)
     a = aerodynamics(problem, r, V, C_L)
     cost = problem.c1_time_domain * a["qdot"] ** 2 + problem.cost.c2bar * a["D_m"]  # (30)
@@ -284,7 +304,7 @@ def reflight(problem, e, Z, *, rtol: float = 1e-12, atol: float = 1e-12, n_grid:
                                      a["dynamic_pressure_kpa"]])
     x0 = np.array([problem.top_radius_km, problem.entry.speed_km_s, problem.entry.gamma_rad])
     e2 = problem.e2
-    T_f = 1.3 * _flight_time_guess(m, e, Z)
+    T_f = float(t_max)
     out = F_grid(x0=x0, p=T_f)
     X = np.hstack([x0[:, None], np.asarray(out["xf"])])
     Q = np.concatenate([[0.0], np.asarray(out["qf"]).ravel()])

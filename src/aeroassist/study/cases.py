@@ -53,6 +53,10 @@ class SolveOptions:
         automatic co-state search of :func:`~aeroassist.solvers.solve`), ``"continuation"``
         (homotopy from the ``continue_from`` cases) and ``"direct"`` (the direct solution's
         trajectory and multiplier co-states).  Every try is recorded.
+    cl_trust : float
+        The direct method's initial trust box ``|C_L| <= cl_trust`` for cases without C_L
+        bounds (:class:`~aeroassist.solvers.direct.Direct`; it grows where the Hamiltonian's
+        minimiser lies beyond it, up to ``cl_trust_max``).
     """
 
     indirect: bool = True
@@ -64,9 +68,11 @@ class SolveOptions:
     direct_tol: float = 1e-8
     time_domain_samples_per_s: float = 20.0
     indirect_starts: tuple[str, ...] = ("warm", "automatic", "continuation", "direct")
+    cl_trust: float = 3.0
 
     def __post_init__(self) -> None:
         from ..solvers.api import METHODS
+        from ..solvers.direct import Direct
 
         for name in ("warm_method", "scratch_method"):
             if getattr(self, name) not in METHODS:
@@ -80,6 +86,10 @@ class SolveOptions:
             raise ValueError("nodes must be >= 1 and direct_mesh >= 2")
         if not (math.isfinite(self.direct_tol) and self.direct_tol > 0):
             raise ValueError(f"direct_tol = {self.direct_tol!r}: must be > 0")
+        cap = Direct().cl_trust_max
+        if not (isinstance(self.cl_trust, (int, float)) and 0.0 < self.cl_trust <= cap):
+            raise ValueError(f"cl_trust = {self.cl_trust!r}: must be in (0, {cap:g}] (the "
+                             "direct method's largest trust box)")
         if not (math.isfinite(self.time_domain_samples_per_s)
                 and self.time_domain_samples_per_s > 0):
             raise ValueError("time_domain_samples_per_s must be > 0")

@@ -112,25 +112,35 @@ def time_domain_cost(solution: Solution, *, samples_per_s: float = 20.0,
     D_m = np.asarray(fns.forces(*args)[0]).ravel()
     J = float(simpson(problem.c1_time_domain * qdot**2 + problem.cost.c2bar * D_m, x=t))
     rf, Vf, gf = (float(x) for x in sol(T)[:3])
-    lim = problem.limits
+    viol = path_violation(solution, float(np.max(qdot)), float(np.max(load)),
+                          float(np.max(qdyn)), float(np.min(h)))
+    return TimeDomainCost(
+        J=J, status=run.status, flight_time_s=T, peak_qdot_w_cm2=float(np.max(qdot)),
+        min_altitude_km=float(np.min(h)), peak_load_g=float(np.max(load)),
+        exit_V_error=Vf - problem.exit.speed_km_s, exit_gamma_error=gf - problem.exit.gamma_rad,
+        exit_radius_error_km=rf - problem.top_radius_km, max_path_violation=viol, of=of,
+    )
+
+
+def path_violation(solution: Solution, peak_qdot: float, peak_load: float, peak_qdyn: float,
+                   min_altitude: float) -> float:
+    """The largest relative excess of a flight's path extremes over the limits of
+    ``solution``'s problem (0 if none is exceeded); the lowest peak heating rate of a min-max
+    solution counts as its heating-rate limit."""
+    lim = solution.problem.limits
     viol = [0.0]
     qmax = lim.qdot_max_w_cm2
     if solution.extra.get("min_peak_qdot_w_cm2") is not None and qmax is None:
         qmax = float(solution.extra["min_peak_qdot_w_cm2"])
     if qmax is not None:
-        viol.append(float(np.max(qdot)) / qmax - 1.0)
+        viol.append(peak_qdot / qmax - 1.0)
     if lim.load_max_g is not None:
-        viol.append(float(np.max(load)) / lim.load_max_g - 1.0)
+        viol.append(peak_load / lim.load_max_g - 1.0)
     if lim.dynamic_pressure_max_kpa is not None:
-        viol.append(float(np.max(qdyn)) / lim.dynamic_pressure_max_kpa - 1.0)
+        viol.append(peak_qdyn / lim.dynamic_pressure_max_kpa - 1.0)
     if lim.min_altitude_km is not None:
-        viol.append((lim.min_altitude_km - float(np.min(h))) / max(lim.min_altitude_km, 1.0))
-    return TimeDomainCost(
-        J=J, status=run.status, flight_time_s=T, peak_qdot_w_cm2=float(np.max(qdot)),
-        min_altitude_km=float(np.min(h)), peak_load_g=float(np.max(load)),
-        exit_V_error=Vf - problem.exit.speed_km_s, exit_gamma_error=gf - problem.exit.gamma_rad,
-        exit_radius_error_km=rf - problem.top_radius_km, max_path_violation=max(viol), of=of,
-    )
+        viol.append((lim.min_altitude_km - min_altitude) / max(lim.min_altitude_km, 1.0))
+    return max(viol)
 
 
 def _control_at(solution: Solution, sched, e: np.ndarray) -> np.ndarray:

@@ -19,6 +19,7 @@ from .results import (
     CaseResult,
     StudyResult,
     TimeDomainCost,
+    path_violation,
     time_domain_cost,
 )
 
@@ -70,7 +71,8 @@ def _run_direct(problem, case: StudyCase, guess) -> Solution:
 
     o = case.options
     return solve_direct(problem, mesh=o.direct_mesh, tol=o.direct_tol, initial_guess=guess,
-                        minimize_peak_qdot=case.objective == "min_peak_qdot", throw=False)
+                        minimize_peak_qdot=case.objective == "min_peak_qdot",
+                        cl_trust=o.cl_trust, throw=False)
 
 
 def _run_direct_time(fn, problem, guess) -> Solution:
@@ -189,12 +191,15 @@ class _Runner:
 
 
 def _flown(sol: Solution, label: str) -> TimeDomainCost | None:
-    """The time-domain flight the solve's verification made already (indirect solutions: its
-    compiled re-flight integrates the cost (30) too), so the pass is flown once; None where
-    there is none to reuse (then :func:`time_domain_cost` flies it)."""
+    """The time-domain flight the solve's verification made already (its compiled re-flight,
+    :func:`~aeroassist.solvers.verification.fly_schedule`, integrates the cost (30) and
+    records the path extremes), so the pass is flown once; None where there is none to reuse
+    (then :func:`time_domain_cost` flies it)."""
     v = sol.verification
-    if "time_domain_J" not in v or sol.problem.limits.any:
-        return None  # path limits: their violations are measured by time_domain_cost
+    keys = ("time_domain_J", "time_domain_peak_qdot_w_cm2", "time_domain_peak_load_g",
+            "time_domain_peak_dynamic_pressure_kpa", "time_domain_min_altitude_km")
+    if not all(k in v for k in keys):
+        return None
     return TimeDomainCost(
         J=v["time_domain_J"], status=v["time_domain_status"],
         flight_time_s=v["time_domain_flight_time_s"],
@@ -202,7 +207,10 @@ def _flown(sol: Solution, label: str) -> TimeDomainCost | None:
         min_altitude_km=v["time_domain_min_altitude_km"],
         peak_load_g=v["time_domain_peak_load_g"], exit_V_error=v["exit_V_error"],
         exit_gamma_error=v["exit_gamma_error"], exit_radius_error_km=v["exit_radius_error_km"],
-        max_path_violation=0.0, of=label)
+        max_path_violation=path_violation(
+            sol, v["time_domain_peak_qdot_w_cm2"], v["time_domain_peak_load_g"],
+            v["time_domain_peak_dynamic_pressure_kpa"], v["time_domain_min_altitude_km"]),
+        of=label)
 
 
 class _CaseRun:
@@ -286,13 +294,14 @@ class _CaseRun:
     def direct_method(self, *, all_starts: bool) -> None:
         """The direct solve.
 
-        First from the direct solutions of the warm-start cases (the neighbouring weight's
-        final mesh, states and multipliers: ~5x fewer IPOPT iterations than a generic start,
-        and still nothing owed to any indirect solution, since the first case of a series
-        starts from the generic guess).  As the cross-check of an indirect solution it then
-        starts from the generic guess, and, if that fails and ``all_starts``, from the indirect
-        solution and the warm-start cases' answers.  Where it answers the case alone (path
-        limits, min-max), the warm-start cases' answers come before the generic guess.
+        As the cross-check of an indirect solution it starts from the direct solutions of the
+        warm-start cases (the neighbouring weight's final mesh, states and multipliers: ~5x
+        less CPU than a generic start, and still nothing owed to any indirect solution, since
+        the first case of a series starts from the generic guess), then from the generic
+        guess, and, if those fail and ``all_starts``, from the indirect solution and the
+        warm-start cases' answers.  Where it answers the case alone (path limits, min-max),
+        the warm-start cases' answers come first, then their direct solutions, the generic
+        guess last.
         """
         if not self.runner.direct_ok:
             if not any(n.startswith("direct: not available") for n in self.notes):
@@ -312,7 +321,12 @@ class _CaseRun:
                 if r is not None and r.solution is not None:
                     warm.append((f"warm start from {ref}", r.solution))
         generic: list[tuple[str, Solution | None]] = [("generic start", None)]
-        starts = neighbours + (generic + warm if self.case.indirect_applies else warm + generic)
+        # a cross-check starts from the neighbour's direct solution; a case the direct method
+        # answers alone from the indirect answers of its warm-start cases first (measured on the
+        # heating-limited case: 66 + ~25 IPOPT iterations from the unconstrained indirect pass,
+        # 165 + ~20 from the unconstrained direct one), then from their direct solutions
+        starts = (neighbours + generic + warm if self.case.indirect_applies
+                  else warm + neighbours + generic)
         name = "direct (min peak Qdot)" if self.case.objective == "min_peak_qdot" else "direct"
         for label, g in starts:
             if self.ok(self.direct):
