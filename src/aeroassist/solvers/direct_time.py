@@ -33,7 +33,7 @@ import casadi as ca
 import numpy as np
 
 from ..dynamics.energy_domain import energy_model
-from ..dynamics.time_domain import planar_rates, simulate
+from ..dynamics.time_domain import planar_rates
 from .direct import CollocationSchedule, VerificationTolerances
 from .mesh import active_runs, bound_activity, refinement_pieces, split_mesh, transition_intervals
 from .nlp import BlockNLP, ipopt_status
@@ -497,19 +497,34 @@ class _TimeSolve:
 
 
 def _verify_time(problem, sched, T: float, tol: VerificationTolerances) -> dict:
-    """Fly C_L(t) (the collocation's own piecewise polynomial) with the time-domain simulator and
-    compare the exit (the crossing of the top of the atmosphere) with the required state."""
-    sim = simulate(problem, control=lambda t, x: float(sched(min(t, T))), t_max=3.0 * T + 100.0,
-                   rtol=1e-11, atol=1e-12, max_step=2.0)
-    out = {"time_domain_status": sim.status, "time_domain_flight_time_s": sim.flight_time_s,
-           "exit_V_error": float(sim.V[-1] - problem.exit.speed_km_s),
-           "exit_gamma_error": float(sim.gamma[-1] - problem.exit.gamma_rad),
-           "exit_time_error_s": float(sim.flight_time_s - T),
+    """Fly C_L(t) (the collocation's own piecewise polynomial, held at its last value after T)
+    and compare the exit (the crossing of the top of the atmosphere) with the required state.
+
+    The flight is :func:`~aeroassist.solvers.verification.fly_schedule` (compiled CVODES, rtol
+    = atol = 1e-12, the schedule's polynomials as CasADi expressions of t, on a grid of at most
+    0.1 s up to 1.3 T; scipy's DOP853 through a Python right-hand side took ~2 s per flight in
+    the study)."""
+    from ._core import quiet_failures
+    from .verification import fly_schedule
+
+    t_max = max(1.3 * T, T + 30.0)
+    try:
+        with quiet_failures():
+            fly = fly_schedule(problem, lambda t: sched.expression(ca.fmin(t, T)),
+                               (problem.e1, problem.e2), t_max, rtol=1e-12, atol=1e-12,
+                               n_grid=max(2000, int(t_max / 0.1)), of="time", stop="exit")
+        status, t_f = fly["time_domain_status"], fly["time_domain_flight_time_s"]
+        dV, dg = fly["exit_V_error"], fly["exit_gamma_error"]
+    except RuntimeError as exc:
+        status, t_f, dV, dg = f"failed ({exc})", math.nan, math.inf, math.inf
+    out = {"time_domain_status": status, "time_domain_flight_time_s": t_f,
+           "exit_V_error": float(dV), "exit_gamma_error": float(dg),
+           "exit_time_error_s": float(t_f - T),
            "control_interpolation": "CollocationSchedule in t",
            "tolerances": {"exit_V_km_s": tol.exit_V_km_s, "exit_gamma_rad": tol.exit_gamma_rad}}
     bad = []
-    if sim.status != "exit":
-        bad.append(f"the re-integration ended by {sim.status}")
+    if status != "exit":
+        bad.append(f"the re-integration ended by {status}")
     if not abs(out["exit_V_error"]) <= tol.exit_V_km_s:
         bad.append(f"exit V error {out['exit_V_error']:.3g} km/s")
     if not abs(out["exit_gamma_error"]) <= tol.exit_gamma_rad:

@@ -257,10 +257,13 @@ def reflight(problem, e, Z, *, rtol: float = 1e-12, atol: float = 1e-12, n_grid:
 
 
 def fly_schedule(problem, control, e_range: tuple[float, float], t_max: float, *,
-                 rtol: float = 1e-12, atol: float = 1e-12, n_grid: int = 2000) -> dict:
+                 rtol: float = 1e-12, atol: float = 1e-12, n_grid: int = 2000,
+                 of: str = "energy", stop: str = "energy") -> dict:
     """Fly the planar time-domain equations (7)-(9) from the entry state with ``C_L =
-    control(e)`` (a CasADi expression builder of the energy, clamped to ``e_range``): CVODES on
-    CasADi expressions, stopped where the energy reaches e2.
+    control(e)`` (a CasADi expression builder of the energy, clamped to ``e_range``; with ``of
+    = "time"``: ``control(t)``, t the time from entry): CVODES on CasADi expressions, stopped
+    where the energy reaches e2 (``stop = "exit"``: where the climbing pass crosses the top
+    of the atmosphere).
 
     The equations of motion are :func:`~aeroassist.dynamics.time_domain.planar_rates` (the
     time-domain model, not the energy-domain residual any solver drives to zero).  The cost (30),
@@ -274,7 +277,8 @@ def fly_schedule(problem, control, e_range: tuple[float, float], t_max: float, *
     -------
     dict
         ``exit_V_error``, ``exit_gamma_error``, ``exit_radius_error_km`` (at e2),
-        ``time_domain_status`` (``"energy"``: e2 reached; ``"time"``: not within ``t_max``),
+        ``time_domain_status`` (``"energy"``: e2 reached, ``"exit"``: the top of the
+        atmosphere; ``"time"``: not within ``t_max``),
         ``time_domain_flight_time_s``, ``time_domain_J`` (30), and the extremes over the grid (a
         parabola through the extreme sample and its neighbours)
         ``time_domain_peak_qdot_w_cm2``, ``time_domain_min_altitude_km``,
@@ -286,31 +290,45 @@ def fly_schedule(problem, control, e_range: tuple[float, float], t_max: float, *
     from ._core import QUIET
 
     mu = problem.earth.mu_km3_s2
+    if of not in ("energy", "time") or stop not in ("energy", "exit"):
+        raise ValueError(f"fly_schedule: of = {of!r}, stop = {stop!r}: of is 'energy' or "
+                         "'time', stop 'energy' or 'exit'")
     x = ca.MX.sym("x", 3)  # r, V, gamma
-    T = ca.MX.sym("T")
+    par = ca.MX.sym("p", 2)  # the time span T of the integration and its start t0
+    sig = ca.MX.sym("sigma")  # the integrator's variable: t = t0 + T sigma
+    T = par[0]
     r, V, g = x[0], x[1], x[2]
     ex = mu / r - 0.5 * V * V  # eq. (16), (18)
     ec = ca.fmin(ca.fmax(ex, float(e_range[0])), float(e_range[1]))
-    C_L = control(ec)
+    C_L = control(ec) if of == "energy" else control(par[1] + T * sig)
     rdot, Vdot, gdot = planar_rates(problem, r, V, g, C_L)
     a = aerodynamics(problem, r, V, C_L)
     cost = problem.c1_time_domain * a["qdot"] ** 2 + problem.cost.c2bar * a["D_m"]  # (30)
-    dae = {"x": x, "p": T, "ode": T * ca.vertcat(rdot, Vdot, gdot), "quad": T * cost}
+    dae = {"x": x, "p": par, "t": sig, "ode": T * ca.vertcat(rdot, Vdot, gdot),
+           "quad": T * cost}
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 100000, **QUIET}
     tau = np.linspace(0.0, 1.0, n_grid + 1)
     F_grid = ca.integrator("reflight_grid", "cvodes", dae, 0.0, tau[1:].tolist(), opts)
     F_end = ca.integrator("reflight_end", "cvodes", dae, 0.0, 1.0, opts)
-    path = ca.Function("path", [x], [a["qdot"], a["altitude"], a["load_g"],
-                                     a["dynamic_pressure_kpa"]])
+    path = ca.Function("path", [x, par, sig], [a["qdot"], a["altitude"], a["load_g"],
+                                               a["dynamic_pressure_kpa"]])
     x0 = np.array([problem.top_radius_km, problem.entry.speed_km_s, problem.entry.gamma_rad])
-    e2 = problem.e2
+    e2, r_top = problem.e2, problem.top_radius_km
     T_f = float(t_max)
-    out = F_grid(x0=x0, p=T_f)
+    out = F_grid(x0=x0, p=[T_f, 0.0])
     X = np.hstack([x0[:, None], np.asarray(out["xf"])])
     Q = np.concatenate([[0.0], np.asarray(out["qf"]).ravel()])
-    E = mu / X[0] - 0.5 * X[1] ** 2
-    past = np.nonzero(E >= e2)[0]
-    status = "energy"
+
+    def miss(xs):  # the stopping function, > 0 past the stop
+        if stop == "energy":
+            return mu / xs[0] - 0.5 * xs[1] ** 2 - e2
+        return xs[0] - r_top
+
+    E = miss(X)
+    past = np.nonzero(E >= 0.0)[0]
+    if stop == "exit":  # the climb out, not the entry point
+        past = past[past > int(np.argmin(X[0]))]
+    status = stop
     if past.size == 0:
         status = "time"
         i = X.shape[1] - 1
@@ -318,25 +336,29 @@ def fly_schedule(problem, control, e_range: tuple[float, float], t_max: float, *
     else:
         i = int(past[0])
         xa, ta = X[:, i - 1], T_f * tau[i - 1]
-        # secant on the remaining time dt: e(x(ta + dt)) = e2, bracketed by [0, T_f / n_grid]
+        # secant on the remaining time dt: e(x(ta + dt)) = e2 (or r = r_top), bracketed by
+        # [0, T_f / n_grid]
         lo, hi = 0.0, T_f * (tau[i] - tau[i - 1])
-        f_lo, f_hi = E[i - 1] - e2, E[i] - e2
+        f_lo, f_hi = E[i - 1], E[i]
         xe, q = X[:, i], Q[i] - Q[i - 1]
         dt = hi
         for _ in range(60):
             dt = hi - f_hi * (hi - lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (lo + hi)
-            end = F_end(x0=xa, p=dt)
+            end = F_end(x0=xa, p=[dt, ta])
             xe, q = np.asarray(end["xf"]).ravel(), float(end["qf"])
-            f = mu / xe[0] - 0.5 * xe[1] ** 2 - e2
-            if abs(f) <= 1e-13 * abs(e2) or hi - lo <= 1e-12:
+            f = float(miss(xe))
+            if abs(f) <= 1e-13 * (abs(e2) if stop == "energy" else r_top) or hi - lo <= 1e-12:
                 break
             if np.sign(f) == np.sign(f_hi):
                 hi, f_hi, f_lo = dt, f, 0.5 * f_lo  # Illinois
             else:
                 lo, f_lo, f_hi = dt, f, 0.5 * f_hi
         t_end, J = ta + dt, Q[i - 1] + q
-    Xp = np.hstack([X[:, :i], xe[:, None]])  # the grid up to e2, and the state at e2
-    qdot, h, load, qdyn = (np.asarray(v).ravel() for v in path.map(Xp.shape[1])(Xp))
+    Xp = np.hstack([X[:, :i], xe[:, None]])  # the grid up to the stop, and the state there
+    n = Xp.shape[1]
+    tp = np.r_[tau[:i], t_end / T_f]  # their times (the control of a time schedule)
+    qdot, h, load, qdyn = (np.asarray(v).ravel() for v in path.map(n)(
+        Xp, np.tile([[T_f], [0.0]], (1, n)), tp[None, :]))
     return {
         "exit_V_error": float(xe[1]) - problem.exit.speed_km_s,
         "exit_gamma_error": float(xe[2]) - problem.exit.gamma_rad,
