@@ -34,6 +34,7 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ..solvers.nlp import ipopt_solver, run_ipopt
 from ..solvers.radau import Radau
 from ..solvers.result import Status, message_for
 from .dynamics import N_U, N_X, functions
@@ -344,17 +345,14 @@ class _NLP:
         return np.r_[X.ravel(order="F"), U.ravel(order="F"), T]
 
     def run(self, w0: np.ndarray, warm: bool = False) -> dict:
-        opts = {
-            "ipopt.tol": self.opts.ipopt_tol,
-            "ipopt.max_iter": self.opts.max_iter,
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "print_time": False,
-            "ipopt.acceptable_tol": 1e-10,
-            "ipopt.acceptable_iter": 50,
-            "ipopt.constr_viol_tol": 1e-13,
-            "ipopt.mu_strategy": "adaptive",
-            "ipopt.nlp_scaling_method": "none",
+        ipopt = {
+            "tol": self.opts.ipopt_tol,
+            "max_iter": self.opts.max_iter,
+            "acceptable_tol": 1e-10,
+            "acceptable_iter": 50,
+            "constr_viol_tol": 1e-13,
+            "mu_strategy": "adaptive",
+            "nlp_scaling_method": "none",
         }
         if warm:
             # From the previous mesh's solution: a fixed small barrier parameter and bound push
@@ -362,24 +360,10 @@ class _NLP:
             # infeasibility 1) made it raise mu to 10^-1.6 and wander to another KKT point (a
             # skip to the altitude box, t_f = 2626 s) from the converged 97-interval solution;
             # monotone from mu = 1e-9 re-converges in 4 iterations.
-            opts.update(
-                {
-                    "ipopt.mu_strategy": "monotone",
-                    "ipopt.mu_init": 1e-9,
-                    "ipopt.bound_push": 1e-12,
-                    "ipopt.bound_frac": 1e-12,
-                }
-            )
-        solver = ca.nlpsol("pc", "ipopt", self.nlp, opts)
-        r = solver(x0=w0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
-        st = solver.stats()
-        return {
-            "w": np.asarray(r["x"]).ravel(),
-            "lam_g": np.asarray(r["lam_g"]).ravel(),
-            "f": float(r["f"]),
-            "return_status": st["return_status"],
-            "nit": int(st.get("iter_count", 0)),
-        }
+            ipopt.update(mu_strategy="monotone", mu_init=1e-9, bound_push=1e-12,
+                         bound_frac=1e-12)
+        return run_ipopt(ipopt_solver("pc", self.nlp, ipopt), x0=w0, lbx=self.lbx,
+                         ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
 
     # -- a posteriori ------------------------------------------------------------------------
     def defect_estimate(self, w: np.ndarray) -> np.ndarray:

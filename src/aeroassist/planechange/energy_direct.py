@@ -21,6 +21,7 @@ import casadi as ca
 import numpy as np
 
 from ..dynamics.time_domain import aerodynamics, full_rates
+from ..solvers.nlp import ipopt_solver, run_ipopt
 from ..solvers.radau import Radau
 from .direct import _refine
 
@@ -221,25 +222,11 @@ class _NLP:
         return np.r_[Xs.ravel(order="F"), Ui.ravel(order="F"), T]
 
     def run(self, w0):
-        """IPOPT from ``w0``: ``{w, f, return_status, nit}``."""
-        opts = {
-            "ipopt.tol": 1e-12,
-            "ipopt.max_iter": 500,
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "print_time": False,
-            "ipopt.acceptable_tol": 1e-10,
-            "ipopt.constr_viol_tol": 1e-12,
-        }
-        solver = ca.nlpsol("pc_report", "ipopt", self.nlp, opts)
-        r = solver(x0=w0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
-        st = solver.stats()
-        return {
-            "w": np.asarray(r["x"]).ravel(),
-            "f": float(r["f"]),
-            "return_status": st["return_status"],
-            "nit": int(st.get("iter_count", 0)),
-        }
+        """IPOPT from ``w0``: :func:`~aeroassist.solvers.nlp.run_ipopt`'s ``{w, f,
+        return_status, nit, ...}``."""
+        ipopt = {"tol": 1e-12, "max_iter": 500, "acceptable_tol": 1e-10, "constr_viol_tol": 1e-12}
+        return run_ipopt(ipopt_solver("pc_report", self.nlp, ipopt), x0=w0, lbx=self.lbx,
+                         ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
 
     def defect_estimate(self, w):
         """Largest scaled dynamics residual of each interval between the Radau points."""

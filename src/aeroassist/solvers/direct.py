@@ -120,7 +120,7 @@ from .mesh import (
     split_mesh,
     transition_intervals,
 )
-from .nlp import BlockNLP, ipopt_status
+from .nlp import BlockNLP, ipopt_status, run_ipopt
 from .radau import Radau
 from .result import Solution, SolveError, Status, message_for
 from .verification import VerificationTolerances, fly_schedule
@@ -774,7 +774,7 @@ class _DirectSolve:
     def _ipopt(self, mode: str) -> dict:
         # bound_relax_factor: IPOPT relaxes bounds by 1e-8 (relative) by default, which lets the
         # minimum altitude (a bound on V) be undercut by ~0.1 m
-        o = {"print_level": 0, "sb": "yes", "tol": self.o.ipopt_tol, "max_iter": self.o.max_iter,
+        o = {"tol": self.o.ipopt_tol, "max_iter": self.o.max_iter,
              "acceptable_tol": 1e-7, "acceptable_iter": 10, "mu_strategy": "adaptive",
              "bound_relax_factor": 1e-10}
         # "warm": a refined mesh, from the interpolated solution and co-states; "continue": the
@@ -803,18 +803,13 @@ class _DirectSolve:
             kw["lam_g0"] = lam_g0
         if lam_x0 is not None:
             kw["lam_x0"] = lam_x0
-        t0 = time.perf_counter()
-        out = solver(**kw)
-        wall = time.perf_counter() - t0
-        st = solver.stats()
-        w = np.asarray(out["x"]).ravel()
-        nit = int(st.get("iter_count", 0))
-        nfev = int(st.get("n_call_nlp_f", 0))
+        out = run_ipopt(solver, **kw)
+        w, nit, nfev, wall = out["w"], out["nit"], out["nfev"], out["wall_s"]
         self.nit += nit
         self.nfev += nfev
         J = tr.cost(w, J_ref) if np.all(np.isfinite(w)) else math.nan
-        res = _NLPResult(tr, w, np.asarray(out["lam_g"]).ravel(), np.asarray(out["lam_x"]).ravel(),
-                         J, J_ref, str(st.get("return_status", "unknown")), nit, nfev, wall)
+        res = _NLPResult(tr, w, out["lam_g"], out["lam_x"], J, J_ref, out["return_status"], nit,
+                         nfev, wall)
         lo, hi = tr.cl_bounds
         # which NLP this is (not its mesh): the refinement's J change compares only like with like
         nlp_kind = (f"{tr.form}, {'min-max' if tr.minmax else 'J'}, weight {weight:g}, "

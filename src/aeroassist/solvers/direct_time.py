@@ -36,7 +36,7 @@ from ..dynamics.energy_domain import energy_model
 from ..dynamics.time_domain import planar_rates
 from .direct import CollocationSchedule, VerificationTolerances
 from .mesh import active_runs, bound_activity, refinement_pieces, split_mesh, transition_intervals
-from .nlp import BlockNLP, ipopt_status
+from .nlp import BlockNLP, ipopt_status, run_ipopt
 from .radau import Radau
 from .result import Solution, SolveError, Status, message_for
 
@@ -317,7 +317,7 @@ class _TimeSolve:
         self.history: list[dict] = []
 
     def _solve(self, nlp: _TimeNLP, w0, J_ref, mode: str):
-        o = {"print_level": 0, "sb": "yes", "tol": self.o.ipopt_tol, "max_iter": 3000,
+        o = {"tol": self.o.ipopt_tol, "max_iter": 3000,
              "acceptable_tol": 1e-7, "acceptable_iter": 10, "mu_strategy": "adaptive"}
         if mode == "warm":
             o.update(mu_init=1e-4)
@@ -325,17 +325,16 @@ class _TimeSolve:
             o.update(mu_strategy="monotone", mu_init=1e-9, bound_push=1e-10, bound_frac=1e-10,
                      max_iter=200)
         solver = nlp.blocks.solver(o)
-        out = solver(x0=w0, p=[J_ref], lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
-        st = solver.stats()
-        w = np.asarray(out["x"]).ravel()
-        self.nit += int(st.get("iter_count", 0))
-        self.nfev += int(st.get("n_call_nlp_f", 0))
-        status = str(st.get("return_status", "unknown"))
+        out = run_ipopt(solver, x0=w0, p=[J_ref], lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg,
+                        ubg=nlp.ubg)
+        w, status = out["w"], out["return_status"]
+        self.nit += out["nit"]
+        self.nfev += out["nfev"]
         J = nlp.cost(w, J_ref) if np.all(np.isfinite(w)) else math.nan
         self.history.append({"intervals": nlp.N, "form": nlp.form, "ipopt": status,
-                             "iterations": int(st.get("iter_count", 0)), "J": J})
+                             "iterations": out["nit"], "J": J})
         ok = ipopt_status(status) == Status.SUCCESS
-        return {"nlp": nlp, "w": w, "lam_g": np.asarray(out["lam_g"]).ravel(), "J": J,
+        return {"nlp": nlp, "w": w, "lam_g": out["lam_g"], "J": J,
                 "J_ref": J_ref, "ok": ok and math.isfinite(J), "status": status}
 
     def _start(self, guess: Solution, nlp: _TimeNLP):

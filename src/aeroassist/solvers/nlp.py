@@ -13,7 +13,7 @@ import numpy as np
 
 from .result import Status
 
-__all__ = ["IPOPT_STATUS", "BlockNLP", "ipopt_status"]
+__all__ = ["IPOPT_STATUS", "BlockNLP", "ipopt_solver", "ipopt_status", "run_ipopt"]
 
 
 class BlockNLP:
@@ -97,9 +97,35 @@ class BlockNLP:
     def solver(self, ipopt: dict) -> ca.Function:
         """An IPOPT solver of this NLP with the assembled derivatives (``ipopt``: its options)."""
         nlp = {"x": self.W, "p": self.P, "f": self.f, "g": self.g}
-        opts = {"grad_f": self._grad, "jac_g": self._jac, "hess_lag": self._hess,
-                "print_time": False, "error_on_fail": False, "ipopt": ipopt}
-        return ca.nlpsol("direct", "ipopt", nlp, opts)
+        return ipopt_solver("direct", nlp, ipopt, grad_f=self._grad, jac_g=self._jac,
+                            hess_lag=self._hess)
+
+
+def ipopt_solver(name: str, nlp: dict, ipopt: dict, **options) -> ca.Function:
+    """``casadi.nlpsol(name, "ipopt", nlp)``, quiet (no banner, no timings, a failed solve
+    returns instead of raising), with the IPOPT options ``ipopt`` and further nlpsol
+    ``options``."""
+    return ca.nlpsol(name, "ipopt", nlp, {"print_time": False, "error_on_fail": False,
+                                          **options,
+                                          "ipopt": {"print_level": 0, "sb": "yes", **ipopt}})
+
+
+def run_ipopt(solver: ca.Function, **args) -> dict:
+    """Call an IPOPT ``solver`` (``x0, lbx, ubx, lbg, ubg``, optionally ``p, lam_g0,
+    lam_x0``) and collect what the direct methods use: ``w``, ``lam_g``, ``lam_x`` (arrays),
+    ``f``, IPOPT's ``return_status``, the iterations ``nit`` and objective evaluations
+    ``nfev``, and the wall time ``wall_s``."""
+    import time
+
+    t0 = time.perf_counter()
+    out = solver(**args)
+    wall = time.perf_counter() - t0
+    st = solver.stats()
+    return {"w": np.asarray(out["x"]).ravel(), "lam_g": np.asarray(out["lam_g"]).ravel(),
+            "lam_x": np.asarray(out["lam_x"]).ravel(), "f": float(out["f"]),
+            "return_status": str(st.get("return_status", "unknown")),
+            "nit": int(st.get("iter_count", 0)), "nfev": int(st.get("n_call_nlp_f", 0)),
+            "wall_s": wall}
 
 
 #: IPOPT's return statuses that the package maps to its own; any other is ``NLP_FAILED``.
