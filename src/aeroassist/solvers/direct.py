@@ -1088,8 +1088,8 @@ class _DirectSolve:
         has settled.  The pass returned is the one of largest w whose peak is within 1e-7 of the
         settled value: smaller weights leave the rest of the pass loosely determined.  (J of
         that pass is ill-conditioned: with the slope above, 1e-9 in the peak is ~1e-5 in J;
-        passes of equal min-max objective to IPOPT's tolerance, on other meshes or from other
-        starts, differ in J by up to 2e-5, relative, for c2bar = 1 without C_L bounds.)
+        for c2bar = 1 without C_L bounds passes whose peaks agree to 2e-8, on other meshes or
+        from other starts, differ in J by up to 2e-5, relative; benchmarks/README.md.)
         """
         path = [(self.weight, res)]
         for w in _MINMAX_CONTINUATION:
