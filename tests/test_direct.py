@@ -142,6 +142,52 @@ def test_collocation_schedule_interpolates_the_radau_values():
         assert sched(float(pts[0])) == pytest.approx(np.clip(vals[k, 0], -1.5, 1.5), abs=1e-12)
 
 
+def test_collocation_schedule_expression_is_the_same_polynomials():
+    """The CasADi form the compiled flights integrate equals the Python schedule (inside the
+    intervals, clamped outside [x0, xN], clipped to the bounds)."""
+    import casadi as ca
+
+    rng = np.random.default_rng(5)
+    x = np.r_[0.0, np.sort(rng.uniform(0, 10, 6)), 10.0]
+    sched = CollocationSchedule(x, rng.normal(size=(x.size - 1, 5)), 5, bounds=(-1.0, 1.2))
+    s = ca.SX.sym("s")
+    fn = ca.Function("f", [s], [sched.expression(s)])
+    pts = np.r_[rng.uniform(-1.0, 11.0, 300), x[1:-1] + 1e-9]
+    got = np.array([float(fn(p)) for p in pts])
+    assert np.max(np.abs(got - sched(pts))) <= 1e-12
+
+
+def test_direct_verification_flight_agrees_with_the_energy_domain_integration():
+    """verify_schedule's compiled time-domain flight (CVODES on the collocation's polynomials)
+    against an independent integration of the same C_L(e): the energy-domain equations (20)-(21)
+    by DOP853 restarted at every mesh point, where the schedule jumps (measured: the two agree
+    to 3.6e-8 km/s; scipy's DOP853 in the time domain, the flight used before, is 9e-7 km/s off
+    on the bounded pass: its error control steps over the jumps).  And J (30) of the flight
+    against the direct method's own J."""
+    from scipy.integrate import solve_ivp
+
+    from aeroassist.dynamics.energy_domain import energy_model
+
+    for bounds in BOUNDS:
+        sol = direct(1.0, bounds)
+        p, sc = sol.problem, sol.extra["control_of_e"]
+        m = energy_model(p)
+        y = np.array([p.entry.speed_km_s, p.entry.gamma_rad])
+        for a, c in zip(sc.x[:-1], sc.x[1:]):
+            mid = 0.5 * (a + c)
+
+            def rhs(e, x, a=a, c=c, mid=mid, sc=sc, m=m):  # interval k's polynomial only
+                C = sc(mid + (min(max(e, a), c) - mid) * (1.0 - 1e-12))
+                return np.asarray(m.f(e, x, C)).ravel()
+
+            y = solve_ivp(rhs, (a, c), y, method="DOP853", rtol=1e-13, atol=1e-14).y[:, -1]
+        v = sol.verification
+        assert v["time_domain_status"] == "energy" and v["passed"]
+        assert abs(v["exit_V_error"] - (y[0] - p.exit.speed_km_s)) <= 1e-7
+        assert abs(v["exit_gamma_error"] - (y[1] - p.exit.gamma_rad)) <= 1e-7
+        assert v["time_domain_J"] == pytest.approx(sol.cost, rel=1e-7)
+
+
 # -- the report's cases: direct against indirect ------------------------------------------------
 @pytest.mark.parametrize("bounds", BOUNDS, ids=["unbounded", "CL-1..1"])
 @pytest.mark.parametrize("c2", C2S)
