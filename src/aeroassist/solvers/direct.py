@@ -582,6 +582,32 @@ class _Transcription:
         lam[self.N * self.nc: self.N * self.nc + 2] = -p[:, 0] * self.xs / J_ref
         return lam
 
+    def multipliers_from(self, old: _Transcription, lam_g: np.ndarray, p: np.ndarray,
+                         J_ref: float) -> np.ndarray:
+        """Multipliers (lam_g) on this mesh from those of ``old`` (same form, limits and
+        objective; another mesh): the defects' from the co-states ``p`` (2, M+1) at this mesh's
+        points, and every other per-point row (hodograph ellipse and chord, path limits) by
+        interpolating its density ``lam / (h B)`` in ``tau`` (each such row enters the KKT
+        conditions beside the cost quadrature's weight ``h B`` of its point).  Used where the
+        NLP has path-limit or min-max rows: restarted from 0 their multipliers cost the refined
+        min-max NLP with C_L in [-1, 1] ~2x more iterations (the study's min-peak case, 39 s
+        -> 18 s wall); the NLPs without them refine as before (their co-states feed the
+        automatic guess of the indirect method)."""
+        lam = self.multipliers_from_costates(p, J_ref)
+        n_rest = self.nc - self.n_defect
+        if n_rest <= 0 or old.nc != self.nc:
+            return lam
+        w_old = (old.h[:, None] * old.rad.B[None, :]).ravel()  # (M_old,) h B per point
+        w_new = (self.h[:, None] * self.rad.B[None, :]).ravel()
+        blk_old = np.asarray(lam_g, dtype=float)[: old.N * old.nc].reshape(old.N, old.nc)
+        blk = lam[: self.N * self.nc].reshape(self.N, self.nc)
+        rest_old = blk_old[:, self.n_defect:].reshape(old.N, n_rest // old.d, old.d)
+        dens = np.transpose(rest_old, (1, 0, 2)).reshape(n_rest // old.d, old.M) / w_old
+        new = np.vstack([np.interp(self.tau[1:], old.tau[1:], row) for row in dens]) * w_new
+        blk[:, self.n_defect:] = np.transpose(new.reshape(-1, self.N, self.d),
+                                              (1, 0, 2)).reshape(self.N, n_rest)
+        return lam
+
     def interval_polynomials(self, V, gamma, U):
         """Per-interval state nodes (N, 2, d+1) and controls (N, nu, d)."""
         X = np.vstack([V, gamma])
@@ -990,7 +1016,8 @@ class _DirectSolve:
                 [s] if tr.minmax else []]
             w0 = np.clip(w0, new.lbw, new.ubw)
             J_ref = _next_reference(res)
-            lam0 = new.multipliers_from_costates(p, J_ref)
+            lam0 = (new.multipliers_from(tr, res.lam_g, p, J_ref) if new.rows_of
+                    else new.multipliers_from_costates(p, J_ref))
             nxt = self._solve(new, w0, J_ref, "warm", lam_g0=lam0)
             if not nxt.converged:
                 # the problem was solved on the coarser mesh: whatever IPOPT says, this is a
