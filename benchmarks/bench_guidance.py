@@ -9,6 +9,7 @@ Not a test (the Monte Carlo takes tens of minutes).  Run from the repository:
     python benchmarks/bench_guidance.py throughput [--flights 40]
     python benchmarks/bench_guidance.py rotating [--samples 200] [--workers 2]
                                                  [--control bank [--cl-trim 1.0]]
+                                                 [--nav errors]
     python benchmarks/bench_guidance.py heating
 
 * ``update``: every closed-loop guidance update (a warm re-solve of the remaining optimal pass
@@ -31,12 +32,19 @@ Not a test (the Monte Carlo takes tens of minutes).  Run from the repository:
 * ``rotating`` (issue 10): ``--samples`` dispersed closed-loop flights per orbit plane --
   equatorial prograde, equatorial retrograde, 51.6 deg (entering at 30 deg N, ascending) -- in
   the full rotating equations (1)-(6): exit fraction, the fraction within 20 m/s of the design's
-  inertial dV2, the fraction whose peak heating rate is within 1.1 x the design's (the energy
-  model's nominal peak) and within 1.1 x the nominal full-truth flight's, the exit inclination
-  error, the failed re-plan fraction, each with its 95 % Wilson interval.  ``--control bank``
+  inertial dV2, the fraction whose peak heating rate is within 1.1 x the design's -- the
+  design's pass with the Earth-relative speed in (29), ``design_peak_qdot_relative_w_cm2`` of
+  montecarlo.json (and, beside it, the energy model's own inertial-speed figure) -- and within
+  1.1 x the nominal full-truth flight's, the exit inclination error, the failed re-plan
+  fraction, each with its 95 % Wilson interval.  ``--nav errors`` adds the navigation errors
+  (the CLI's default sigmas; stores ``*-nav.sqlite``).  ``--control bank``
   flies bank-angle control (:mod:`aeroassist.guidance.bank`, trim ``--cl-trim``) instead of
   C_L; the table adds the fraction within 0.05 deg of the plane's inclination and the bank
   reversals per flight.  The 1,000-flight runs of issue 10: ``--samples 1000``.
+* ``heating`` (issue 10): per orbit plane, the design's peak heating rate at the inertial and
+  at the Earth-relative speed (:func:`~aeroassist.guidance.truth.design_heating`), the ratio,
+  the analytic (V_rel/V)^3 at the peak, the equatorial closed form and the nominal closed-loop
+  flight's peak in the full rotating truth.
 
 Wall-clock figures depend on the machine and on what else runs on it; benchmarks/README.md says
 what machine the recorded figures come from.
@@ -68,11 +76,13 @@ from aeroassist.guidance.design import DEFAULT_TABLE_BIASES
 from aeroassist.guidance.monte_carlo import (
     MonteCarloSpec,
     fly_sample,
+    heating_reference,
     run_montecarlo,
     wilson_interval,
 )
+from aeroassist.guidance.navigation import NavigationModel
 from aeroassist.guidance.store import SampleStore
-from aeroassist.guidance.truth import TruthSettings
+from aeroassist.guidance.truth import TruthSettings, design_heating
 
 PROBLEM = TransferProblem.report_case(1.0)  # the report's unbounded case, c2bar = 1
 
@@ -270,39 +280,46 @@ def bench_rotating(args) -> dict:
     law = ClosedLoop()
     control = BankControl(C_L_trim=args.cl_trim) if args.control == "bank" else None
     settings = TruthSettings(model="full", control=control)
+    # --nav errors: the CLI's default sigmas (guidance/navigation.py)
+    dispersions = DispersionModel(nav=NavigationModel() if args.nav == "errors" else None)
     results = {}
     print(f"closed loop, full rotating truth, {args.control} control, acceptance dispersions, "
-          f"seed {args.seed}")
-    print("| orbit | flights | exit | within 20 m/s of dV2 | peak qdot <= 1.1 design | "
+          f"navigation {args.nav}, seed {args.seed}")
+    print("| orbit | flights | exit | within 20 m/s of dV2 | peak qdot <= 1.1 design (as "
+          "flown: Earth-relative V) | <= 1.1 design (inertial V, before) | "
           "peak qdot <= 1.1 nominal flight | inclination within 0.05 deg | reversals mean "
           "(max) | failed re-plans | nominal inclination change (deg) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for label, inc, lat in PLANES:
         p = PROBLEM.replace(orbits=Orbits(inclination_rad=math.radians(inc),
                                           entry_latitude_rad=math.radians(lat)))
         des = design(p if control is None else control.plan_problem(p))
         nominal = fly(des, law, settings=settings)
-        spec = MonteCarloSpec(des, law, DispersionModel(), seed=args.seed, settings=settings)
+        spec = MonteCarloSpec(des, law, dispersions, seed=args.seed, settings=settings)
         t0 = time.perf_counter()
-        tag = "" if control is None else f"-bank{args.cl_trim:g}"
+        tag = ("" if control is None else f"-bank{args.cl_trim:g}") + (
+            "-nav" if args.nav == "errors" else "")
         path = out_dir / f"rotating-{inc:g}-{lat:g}{tag}.sqlite"
         s = run_montecarlo(spec, args.samples, path, workers=args.workers, resume=True)
         with SampleStore(path, spec.definition(), resume=True) as store:
             rows = [r for r in store.rows() if r["idx"] < args.samples]
         n = len(rows)
-        q_design = des.summary["peak_qdot_w_cm2"]
+        ref = heating_reference(spec)  # the design's peak as the vehicle sees it
+        q_design, q_inertial = ref[ref["qdot_reference"]], ref["design_peak_qdot_inertial_w_cm2"]
 
         def frac(ok, n=n):
             k = int(sum(ok))
             return {"fraction": k / n, "ci95": list(wilson_interval(k, n))}
 
         r = {"samples": n, "nominal_flight": nominal.summary(),
-             "design_peak_qdot_w_cm2": q_design,
+             **ref,
              "exit": frac(r_["outcome"] == "exit" for r_ in rows),
              "dv2_within_20ms": {"fraction": s["dv2_within_20ms_fraction"],
                                  "ci95": s["dv2_within_20ms_fraction_ci95"]},
-             "peak_qdot_within_1.1_design": frac(r_["peak_qdot_w_cm2"] <= 1.1 * q_design
-                                                 for r_ in rows),
+             "peak_qdot_within_1.1_design": {"fraction": s["qdot_within_110pct_fraction"],
+                                             "ci95": s["qdot_within_110pct_fraction_ci95"]},
+             "peak_qdot_within_1.1_design_inertial": frac(
+                 r_["peak_qdot_w_cm2"] <= 1.1 * q_inertial for r_ in rows),
              "peak_qdot_within_1.1_nominal_flight": frac(
                  r_["peak_qdot_w_cm2"] <= 1.1 * nominal.peak_qdot_w_cm2 for r_ in rows),
              "inclination_within_0.05deg": {
@@ -313,12 +330,17 @@ def bench_rotating(args) -> dict:
              "delta_v2_error_km_s": s["delta_v2_error_km_s"],
              "guidance_updates": s["guidance_updates"],
              "wall_s": time.perf_counter() - t0}
+        # the statistics' fraction is the count against the reference (a check of both)
+        assert r["peak_qdot_within_1.1_design"]["fraction"] == frac(
+            r_["peak_qdot_w_cm2"] <= 1.1 * q_design for r_ in rows)["fraction"]
         results[label] = r
         g = s["guidance_updates"]
         print(f"| {label} | {n} | {r['exit']['fraction']:.4f} {_ci(r['exit'])} | "
               f"{r['dv2_within_20ms']['fraction']:.4f} {_ci(r['dv2_within_20ms'])} | "
               f"{r['peak_qdot_within_1.1_design']['fraction']:.4f} "
               f"{_ci(r['peak_qdot_within_1.1_design'])} | "
+              f"{r['peak_qdot_within_1.1_design_inertial']['fraction']:.4f} "
+              f"{_ci(r['peak_qdot_within_1.1_design_inertial'])} | "
               f"{r['peak_qdot_within_1.1_nominal_flight']['fraction']:.4f} "
               f"{_ci(r['peak_qdot_within_1.1_nominal_flight'])} | "
               f"{r['inclination_within_0.05deg']['fraction']:.4f} "
@@ -330,31 +352,38 @@ def bench_rotating(args) -> dict:
 
 
 def bench_heating(args) -> dict:
-    """The design's trajectory with the Earth-relative speed in the heating rate (29), equator."""
-    from aeroassist.dynamics.time_domain import time_functions
-
-    d = design(PROBLEM)
-    mu, w = PROBLEM.earth.mu_km3_s2, PROBLEM.earth.rotation_rad_s
-    r = mu / (d.e + 0.5 * d.V ** 2)  # e = mu/r - V^2/2 (16, 18)
-    path = time_functions(PROBLEM).path
-
-    def peak(V):
-        q = np.array([float(path(ri, vi, ci)[2]) for ri, vi, ci in zip(r, V, d.C_L)])
-        return q, int(np.argmax(q))
-
-    q, i = peak(d.V)
-    out = {"design_peak_w_cm2": float(q[i]), "at_V_km_s": float(d.V[i]),
-           "at_altitude_km": float(r[i] - PROBLEM.earth.radius_km)}
-    print(f"design peak {q[i]:.2f} W/cm^2 at V = {d.V[i]:.3f} km/s, "
-          f"{r[i] - PROBLEM.earth.radius_km:.1f} km")
-    for name, sign in (("prograde", -1.0), ("retrograde", 1.0)):
-        # equatorial: the flow relative to the atmosphere is faster by omega r westward
-        Vr = np.hypot(d.V * np.cos(d.gamma) + sign * w * r, d.V * np.sin(d.gamma))
-        qr, _ = peak(Vr)
-        out[name] = {"peak_w_cm2": float(qr.max()), "ratio": float(qr.max() / q[i]),
-                     "speed_ratio_cubed_at_peak": float((Vr[i] / d.V[i]) ** 3)}
-        print(f"{name}: with the Earth-relative speed {qr.max():.2f} W/cm^2 = "
-              f"{qr.max() / q[i]:.4f} x; (V_rel/V)^3 at the peak {(Vr[i] / d.V[i]) ** 3:.4f}")
+    """The design's heating as the vehicle sees it (issue 10): per orbit plane, (29) on the
+    design's pass with the Earth-relative speed (truth.design_heating), checked against the
+    analytic (V_rel/V)^3 at the peak, against the equatorial closed form and against the
+    nominal closed-loop flight in the full rotating truth."""
+    out = {}
+    print("| orbit | design peak, inertial V (W/cm^2) | with the Earth-relative V | ratio | "
+          "(V_rel/V)^3 at the peak | equatorial closed form | nominal full-truth flight | "
+          "flight / relative |")
+    print("|---|---|---|---|---|---|---|---|")
+    w = PROBLEM.earth.rotation_rad_s
+    for label, inc, lat in PLANES:
+        p = PROBLEM.replace(orbits=Orbits(inclination_rad=math.radians(inc),
+                                          entry_latitude_rad=math.radians(lat)))
+        d = design(p)
+        h = design_heating(d)
+        closed = "—"
+        if lat == 0.0 and inc in (0.0, 180.0):
+            # the equator, east (prograde) or west: the flow relative to the atmosphere is
+            # slower / faster by omega r in the horizontal, independent of frames.py
+            r = PROBLEM.earth.mu_km3_s2 / (d.e + 0.5 * d.V ** 2)
+            sign = -1.0 if inc == 0.0 else 1.0
+            Vr = np.hypot(d.V * np.cos(d.gamma) + sign * w * r, d.V * np.sin(d.gamma))
+            q = h.qdot_inertial * (Vr / d.V) ** 3  # (29): qdot ~ sqrt(rho) V^3
+            closed = f"{q.max():.3f}"
+        f = fly(d, ClosedLoop(), settings=TruthSettings(model="full"))
+        out[label] = {**h.as_dict(), "equatorial_closed_form_w_cm2": closed,
+                      "nominal_flight_peak_w_cm2": f.peak_qdot_w_cm2,
+                      "nominal_flight_outcome": f.outcome}
+        print(f"| {label} | {h.peak_inertial_w_cm2:.3f} | {h.peak_relative_w_cm2:.3f} | "
+              f"{h.ratio:.4f} | {h.speed_ratio_cubed_at_peak:.4f} | {closed} | "
+              f"{f.peak_qdot_w_cm2:.3f} ({f.outcome}) | "
+              f"{f.peak_qdot_w_cm2 / h.peak_relative_w_cm2:.4f} |", flush=True)
     return out
 
 
@@ -390,6 +419,8 @@ def main(argv=None) -> int:
     ro.add_argument("--out", default="bench-guidance")
     ro.add_argument("--control", choices=("lift", "bank"), default="lift")
     ro.add_argument("--cl-trim", type=float, default=1.0)
+    ro.add_argument("--nav", choices=("perfect", "errors"), default="perfect",
+                    help="navigation errors (errors: the CLI's default sigmas)")
     he = sub.add_parser("heating", help="the design's peak heating in the Earth-relative flow")
     for p in (u, m, st, b, t, ro, he):
         p.add_argument("--json", metavar="FILE", default=None, help="also write the figures")

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from aeroassist.frames import (
+    great_circle,
     inclination,
     inertial_rvg,
     plane_heading,
@@ -67,6 +68,8 @@ def test_hand_check_equator(psi, V_rel, gamma_rel_deg):
 def test_zero_rotation_is_identity():
     x = (6498.0, 10.0, -0.1, 0.3, 0.5, 1.0)
     assert tuple(to_relative(x, 0.0, 100.0)) == pytest.approx(x, rel=1e-15, abs=1e-15)
+    # exactly: the report's world (rotation 0) sees the same numbers, not a round trip of them
+    assert tuple(to_relative(x, 0.0, 100.0)) == x and tuple(to_inertial(x, 0.0, 5.0)) == x
 
 
 def test_arrays():
@@ -104,3 +107,30 @@ def test_plane_heading_gives_back_the_inclination(i_deg, phi_deg, asc):
 def test_plane_heading_rejects_unreachable_latitude():
     with pytest.raises(ValueError, match="reaches only"):
         plane_heading(30.0 * DEG, 40.0 * DEG)
+
+
+@pytest.mark.parametrize("phi0_deg, psi0_deg", [(0.0, 0.0), (0.0, 180.0), (30.0, 43.5),
+                                                (-20.0, -120.0), (60.0, 95.0)])
+def test_great_circle_against_spherical_trigonometry(phi0_deg, psi0_deg):
+    """Napier's rules on the great circle from (phi0, heading psi0 from east): the latitude
+    after an arc s is asin(sin phi0 cos s + cos phi0 sin s sin psi0), the inclination
+    cos(i) = cos(phi) cos(psi) stays the same, and the longitude comes from the cosine rule."""
+    phi0, psi0 = phi0_deg * DEG, psi0_deg * DEG
+    s = np.linspace(0.0, 2.5, 11)
+    lat, psi, lon = great_circle(phi0, psi0, s)
+    sin_lat = math.sin(phi0) * np.cos(s) + math.cos(phi0) * np.sin(s) * math.sin(psi0)
+    assert np.allclose(np.sin(lat), sin_lat, rtol=0.0, atol=1e-14)
+    assert np.allclose(np.cos(lat) * np.cos(psi), math.cos(phi0) * math.cos(psi0), atol=1e-14)
+    # cos s = sin phi0 sin phi + cos phi0 cos phi cos(dlon): the arc between the two points
+    cos_arc = math.sin(phi0) * np.sin(lat) + math.cos(phi0) * np.cos(lat) * np.cos(lon)
+    assert np.allclose(cos_arc, np.cos(s), atol=1e-14)
+    assert great_circle(phi0, psi0, 0.0) == pytest.approx((phi0, psi0, 0.0), abs=1e-15)
+
+
+def test_great_circle_on_the_equator():
+    # eastward: the longitude grows with the arc; westward it falls; the latitude stays 0
+    lat, psi, lon = great_circle(0.0, 0.0, 0.4)
+    assert (lat, psi, lon) == pytest.approx((0.0, 0.0, 0.4), abs=1e-15)
+    lat, psi, lon = great_circle(0.0, math.pi, 0.4)
+    assert lat == pytest.approx(0.0, abs=1e-15) and lon == pytest.approx(-0.4, abs=1e-15)
+    assert _angle_diff(psi, math.pi) < 1e-15

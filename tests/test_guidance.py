@@ -36,9 +36,9 @@ from aeroassist.guidance import (
     sample_rng,
     truth_problem,
 )
-from aeroassist.guidance.monte_carlo import MonteCarloSpec, run_montecarlo
+from aeroassist.guidance.monte_carlo import MonteCarloSpec, heating_reference, run_montecarlo
 from aeroassist.guidance.store import SampleStore, StoreError
-from aeroassist.guidance.truth import TruthSettings, truth_equations
+from aeroassist.guidance.truth import TruthSettings, design_heating, truth_equations
 from aeroassist.models.atmosphere import PerturbedAtmosphere
 from aeroassist.orbits import exit_delta_v2
 from aeroassist.solvers.fast import Replanner
@@ -282,6 +282,92 @@ def test_closed_loop_hits_the_inertial_exit_in_any_orbit_plane(report_problem, i
     assert abs(f.exit_inclination_deg - inclination_deg) < (1e-9 if latitude_deg == 0.0
                                                             and inclination_deg in (0.0, 180.0)
                                                             else 1.0)
+    # the design's heating as the vehicle sees it, cross-checked by the nominal flight: close
+    # (measured 1.045, 0.961, 1.027 x: the loop flies a little deeper where the Earth-relative
+    # flow is slower, shallower where it is faster) and within the 1.1 x criterion
+    h = design_heating(d)
+    assert abs(f.peak_qdot_w_cm2 / h.peak_relative_w_cm2 - 1.0) < 0.06
+    assert f.peak_qdot_w_cm2 <= 1.1 * h.peak_relative_w_cm2
+
+
+def test_design_heating_with_the_earth_relative_speed(report_problem):
+    """Issue 10: the design (energy model, non-rotating plane, inertial speed in (29)) placed on
+    its orbit plane's great circle and put into (29) with the Earth-relative speed."""
+    from aeroassist import Orbits
+
+    mu, w = report_problem.earth.mu_km3_s2, report_problem.earth.rotation_rad_s
+    # rotation 0, the report's world: the two figures are one, exactly today's reference
+    d0 = design(report_problem)
+    h0 = design_heating(d0, omega=0.0)
+    assert np.array_equal(h0.qdot_relative, h0.qdot_inertial)
+    assert float(np.max(h0.qdot_inertial)) == d0.summary["peak_qdot_w_cm2"]
+    assert h0.peak_relative_w_cm2 == h0.peak_inertial_w_cm2 == d0.summary["peak_qdot_w_cm2"]
+    still = dataclasses.replace(d0, problem=report_problem.replace(
+        earth=dataclasses.replace(report_problem.earth, rotation_rad_s=0.0)))
+    for dd, model in ((d0, "planar"), (still, "full")):
+        ref = heating_reference(MonteCarloSpec(dd, OpenLoop(), DispersionModel(), seed=1,
+                                               settings=TruthSettings(model=model)))
+        assert ref["design_peak_qdot_relative_w_cm2"] == d0.summary["peak_qdot_w_cm2"]
+        assert ref["design_peak_qdot_inertial_w_cm2"] == d0.summary["peak_qdot_w_cm2"]
+
+    # a hand check at the peak of the 51.6 deg plane (entry 30 deg N, ascending)
+    p = report_problem.replace(orbits=Orbits(inclination_rad=math.radians(51.6),
+                                             entry_latitude_rad=math.radians(30.0)))
+    d = design(p)
+    h = design_heating(d)
+    i = int(np.argmax(h.qdot_inertial))
+    V, g = d.V[i], d.gamma[i]
+    r = mu / (d.e[i] + 0.5 * V * V)
+    s = h.downrange_rad[i]
+    phi0, psi0 = p.orbits.entry_latitude_rad, p.orbits.entry_heading_rad
+    assert s == pytest.approx(float(np.trapezoid(d.V[:i + 1] * np.cos(d.gamma[:i + 1]) * (
+        d.e[:i + 1] + 0.5 * d.V[:i + 1] ** 2) / mu, d.t[:i + 1])), rel=1e-12)
+    phi = math.asin(math.sin(phi0) * math.cos(s) + math.cos(phi0) * math.sin(s) * math.sin(psi0))
+    psi = math.acos(math.cos(phi0) * math.cos(psi0) / math.cos(phi))  # cos i kept; heading north
+    assert h.latitude_rad[i] == pytest.approx(phi, abs=1e-13)
+    assert h.heading_rad[i] == pytest.approx(psi, abs=1e-12)
+    east = V * math.cos(g) * math.cos(psi) - w * r * math.cos(phi)  # minus omega x r
+    V_rel = math.sqrt(east ** 2 + (V * math.cos(g) * math.sin(psi)) ** 2 + (V * math.sin(g)) ** 2)
+    assert h.V_relative[i] == pytest.approx(V_rel, rel=1e-12)
+    assert h.qdot_relative[i] / h.qdot_inertial[i] == pytest.approx((V_rel / V) ** 3, rel=1e-12)
+    assert h.speed_ratio_cubed_at_peak == pytest.approx((V_rel / V) ** 3, rel=1e-12)
+
+    # equatorial retrograde: against the closed form (west at the equator: omega r adds to the
+    # horizontal speed); regression value 1.1711 x (python benchmarks/bench_guidance.py heating),
+    # (V_rel/V)^3 = 1.1709 at the design's peak
+    pr = report_problem.replace(orbits=Orbits(inclination_rad=math.pi))
+    dr = design(pr)
+    hr = design_heating(dr)
+    rr = mu / (dr.e + 0.5 * dr.V ** 2)
+    Vr = np.hypot(dr.V * np.cos(dr.gamma) + w * rr, dr.V * np.sin(dr.gamma))
+    assert hr.peak_relative_w_cm2 == pytest.approx(float(np.max(hr.qdot_inertial * (Vr / dr.V)
+                                                                ** 3)), rel=1e-12)
+    assert hr.ratio == pytest.approx(1.1711, abs=1e-4)
+    assert hr.speed_ratio_cubed_at_peak == pytest.approx(1.1709, abs=1e-4)
+
+
+def test_montecarlo_heating_criterion_uses_the_relative_reference(report_problem, tmp_path):
+    """montecarlo.json names both design figures and the one the 1.1 x ratio uses; the page
+    says it.  One undispersed closed-loop flight, equatorial retrograde, full rotating truth:
+    its peak (94.3 W/cm^2 with re-plans every 5 s) is over 1.1 x the inertial figure (92.2) and
+    within 1.1 x the relative one (107.9), so the two references give different answers."""
+    from aeroassist import Orbits
+    from aeroassist.report.html import montecarlo_html
+
+    d = design(report_problem.replace(orbits=Orbits(inclination_rad=math.pi)))
+    none = DispersionModel(density_bias=0.0, scale_height_error=0.0, profile_rms=0.0, cd0=0.0,
+                           k=0.0, entry_gamma_deg=0.0)
+    spec = MonteCarloSpec(d, LEAN, none, seed=1, settings=TruthSettings(model="full"))
+    s = run_montecarlo(spec, 1, tmp_path / "s.sqlite")
+    assert s["qdot_reference"] == "design_peak_qdot_relative_w_cm2"
+    rel, ine = s["design_peak_qdot_relative_w_cm2"], s["design_peak_qdot_inertial_w_cm2"]
+    assert rel == design_heating(d).peak_relative_w_cm2 and ine == d.summary["peak_qdot_w_cm2"]
+    assert rel / ine == pytest.approx(1.1711, abs=1e-4)
+    peak = s["peak_qdot_w_cm2"]["max"]
+    assert s["exit_fraction"] == 1.0 and 1.1 * ine < peak <= 1.1 * rel
+    assert s["qdot_within_110pct_fraction"] == 1.0
+    html = montecarlo_html(s)
+    assert "id='qdot-reference'" in html and f"{rel:.2f} W/cm²" in html
 
 
 # -- Monte Carlo ----------------------------------------------------------------------------------

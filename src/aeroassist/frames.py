@@ -52,6 +52,11 @@ def _from_components(up, east, north):
 
 
 def _shift(state, omega: float, t: float, sign: float) -> SphericalState:
+    if omega == 0.0:  # the frames coincide: the identity, exactly (no round trip of V, gamma)
+        out = SphericalState(*(np.asarray(x, dtype=float) for x in state))
+        if all(np.ndim(x) == 0 for x in out):
+            return SphericalState(*(float(x) for x in out))
+        return out
     r, V, gamma, psi, phi, theta = (np.asarray(x, dtype=float) for x in state)
     up, east, north = _components(V, gamma, psi)
     east = east + sign * omega * r * np.cos(phi)
@@ -130,3 +135,36 @@ def inclination(phi, psi):
     """Inclination (rad, in [0, pi]) of the orbit through latitude ``phi`` with *inertial*
     heading ``psi``: ``cos(i) = cos(phi) cos(psi)``."""
     return np.arccos(np.clip(np.cos(phi) * np.cos(psi), -1.0, 1.0))
+
+
+def great_circle(latitude, heading, angle):
+    """Latitude, heading and longitude after ``angle`` (rad) along the great circle that starts
+    at ``latitude`` with ``heading`` (rad, from east towards north) and longitude 0.
+
+    A planar pass in a non-rotating orbit plane (the energy model's) follows that great circle;
+    ``angle`` is its downrange angle (``d angle/dt = V cos(gamma) / r``).  The position is
+    ``u(s) = u0 cos s + d0 sin s`` and the direction of motion ``d(s) = -u0 sin s + d0 cos s``
+    (unit vectors, ``d0`` the entry heading in the local horizontal); the heading is read off
+    ``d(s)`` in the local east/north of ``u(s)``.  Arrays broadcast.
+
+    Returns
+    -------
+    tuple of ndarray or float
+        ``(latitude, heading, longitude)``, rad.
+    """
+    p0, h0, s = (np.asarray(x, dtype=float) for x in (latitude, heading, angle))
+    cp0, sp0 = np.cos(p0), np.sin(p0)
+    u0 = (cp0, np.zeros_like(cp0), sp0)
+    d0 = (-sp0 * np.sin(h0), np.cos(h0), cp0 * np.sin(h0))  # cos(h) east + sin(h) north
+    cs, ss = np.cos(s), np.sin(s)
+    u = [a * cs + b * ss for a, b in zip(u0, d0)]
+    d = [-a * ss + b * cs for a, b in zip(u0, d0)]
+    lon = np.arctan2(u[1], u[0])
+    lat = np.arctan2(u[2], np.hypot(u[0], u[1]))
+    cl, sl = np.cos(lon), np.sin(lon)
+    east = -sl * d[0] + cl * d[1]
+    north = -np.sin(lat) * (cl * d[0] + sl * d[1]) + np.cos(lat) * d[2]
+    out = (lat, np.arctan2(north, east), lon)
+    if all(np.ndim(x) == 0 for x in out):
+        return tuple(float(x) for x in out)
+    return out

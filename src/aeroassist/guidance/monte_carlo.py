@@ -48,7 +48,7 @@ import numpy as np
 from .design import GuidanceDesign
 from .dispersions import DispersionModel
 from .store import SampleStore, error_row, row_from_result
-from .truth import OUTCOMES, TruthSettings, fly
+from .truth import OUTCOMES, TruthSettings, design_heating, fly
 
 ENGINES = ("inprocess", "local", "cluster")
 #: The outcome of a flight that failed: it raised, or killed every worker that flew it.
@@ -70,7 +70,8 @@ METRICS = ("exit_V_error", "exit_gamma_error", "delta_v2_km_s", "delta_v2_error_
 DV2_TOLERANCE_KM_S = 0.020
 #: The heating-rate limit the report quotes, W/cm^2.
 QDOT_LIMIT_W_CM2 = 100.0
-#: Peak heating of a good pass relative to the design's (the issue's 1.1 x).
+#: Peak heating of a good pass relative to the design's (the issue's 1.1 x), the design's as the
+#: vehicle sees it (:func:`heating_reference`).
 QDOT_DESIGN_RATIO = 1.1
 #: |exit inclination - the orbit plane's| of a good pass, deg (the issue's 0.05 deg).
 INCLINATION_TOLERANCE_DEG = 0.05
@@ -415,7 +416,8 @@ def statistics(store: SampleStore, spec: MonteCarloSpec, samples: int | None = N
     out["dv2_within_20ms_fraction"] = len(good) / n if n else math.nan
     out["qdot_under_100_fraction"] = (sum(r["peak_qdot_w_cm2"] < QDOT_LIMIT_W_CM2 for r in rows)
                                       / n if n else math.nan)
-    q_design = float(spec.design.summary["peak_qdot_w_cm2"])
+    out.update(heating_reference(spec))
+    q_design = out[out["qdot_reference"]]
     out["qdot_within_110pct_fraction"] = (sum(r["peak_qdot_w_cm2"] <= QDOT_DESIGN_RATIO
                                               * q_design for r in rows) / n if n else math.nan)
     out["inclination_within_005deg_fraction"] = (
@@ -444,6 +446,27 @@ def statistics(store: SampleStore, spec: MonteCarloSpec, samples: int | None = N
     out.update(world(spec))
     add_wilson_intervals(out, n)
     return out
+
+
+def heating_reference(spec: MonteCarloSpec) -> dict:
+    """The design's peak heating rate the flights' peaks are held against (<= 1.1 x).
+
+    ``design_peak_qdot_inertial_w_cm2`` is the design's own figure: (29) at the inertial speed
+    of the energy model, posed in the non-rotating orbit plane.
+    ``design_peak_qdot_relative_w_cm2`` is the design's pass as the vehicle sees it, (29) at
+    the speed relative to the truth's atmosphere (:func:`~.truth.design_heating`; the planar
+    truth and a zero rotation rate do not rotate: there it is the inertial figure, exactly).
+    ``qdot_reference`` names the one the ratio uses: the relative one -- the truth's heating
+    is the Earth-relative flow's, and over the rotating Earth the inertial figure is not what
+    a flight of the design heats (retrograde 1.171 x it, prograde 0.847 x).  Only the
+    reference changes: the design's optimisation still uses the inertial speed.
+    """
+    inertial = float(spec.design.summary["peak_qdot_w_cm2"])
+    omega = 0.0 if spec.settings.model == "planar" else None
+    relative = design_heating(spec.design, omega=omega).peak_relative_w_cm2
+    return {"design_peak_qdot_inertial_w_cm2": inertial,
+            "design_peak_qdot_relative_w_cm2": relative,
+            "qdot_reference": "design_peak_qdot_relative_w_cm2"}
 
 
 def world(spec: MonteCarloSpec) -> dict:

@@ -39,8 +39,8 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..dynamics.time_domain import aerodynamics, full_rates, planar_rates
-from ..frames import SphericalState, inertial_rvg, to_inertial
+from ..dynamics.time_domain import aerodynamics, full_rates, planar_rates, time_functions
+from ..frames import SphericalState, great_circle, inertial_rvg, to_inertial, to_relative
 from ..models.atmosphere import PerturbedAtmosphere
 from ..models.vehicle import Vehicle
 from ..orbits import entry_state, exit_orbit
@@ -596,3 +596,94 @@ def _thin(t: np.ndarray, step: float) -> np.ndarray:
     if t.size > 1:
         keep.append(t.size - 1)
     return np.asarray(keep)
+
+
+@dataclass(frozen=True)
+class DesignHeating:
+    """The design's pass as the vehicle sees it over the rotating Earth: its heating rate (29)
+    at the inertial speed (the energy model's) and at the Earth-relative speed (the truth's).
+
+    Arrays (n,) along the design's samples: ``t`` (s), ``downrange_rad``, ``latitude_rad`` and
+    ``heading_rad`` (inertial) on the orbit plane's great circle from the entry point,
+    ``V`` (inertial) and ``V_relative`` (km/s), ``qdot_inertial`` and ``qdot_relative``
+    (W/cm^2).  ``peak_inertial_w_cm2`` is the design's own figure (its Solution's peak, the
+    reference before issue 10); ``peak_relative_w_cm2`` the largest ``qdot_relative``, equal
+    to it when ``omega = 0``.
+    """
+
+    omega: float
+    t: np.ndarray
+    downrange_rad: np.ndarray
+    latitude_rad: np.ndarray
+    heading_rad: np.ndarray
+    V: np.ndarray
+    V_relative: np.ndarray
+    qdot_inertial: np.ndarray
+    qdot_relative: np.ndarray
+    peak_inertial_w_cm2: float
+    peak_relative_w_cm2: float
+
+    @property
+    def ratio(self) -> float:
+        """``peak_relative_w_cm2 / peak_inertial_w_cm2``."""
+        return self.peak_relative_w_cm2 / self.peak_inertial_w_cm2
+
+    @property
+    def speed_ratio_cubed_at_peak(self) -> float:
+        """``(V_relative / V)^3`` at the inertial peak: the analytic factor (29) puts on it
+        (``qdot ~ sqrt(rho) V^3``; the same radius, so the same density)."""
+        i = int(np.argmax(self.qdot_inertial))
+        return float((self.V_relative[i] / self.V[i]) ** 3)
+
+    def as_dict(self) -> dict:
+        """The scalar figures (JSON-ready)."""
+        i = int(np.argmax(self.qdot_relative))
+        return {"design_peak_qdot_inertial_w_cm2": self.peak_inertial_w_cm2,
+                "design_peak_qdot_relative_w_cm2": self.peak_relative_w_cm2,
+                "ratio": self.ratio, "speed_ratio_cubed_at_peak":
+                    self.speed_ratio_cubed_at_peak, "omega_rad_s": self.omega,
+                "relative_peak_time_s": float(self.t[i]),
+                "relative_peak_latitude_deg": math.degrees(float(self.latitude_rad[i]))}
+
+
+def design_heating(design: GuidanceDesign, *, omega: float | None = None) -> DesignHeating:
+    """The design's heating rate (29) with the Earth-relative speed, point by point.
+
+    The design is the energy model's pass in the non-rotating orbit plane: ``(r, V, gamma,
+    C_L)`` against time, inertial.  Each sample is placed on the plane's great circle
+    (:func:`~aeroassist.frames.great_circle`) from the entry point of ``problem.orbits``
+    (latitude, inertial heading -- the full model's entry) at the downrange angle
+    ``int V cos(gamma) / r dt`` (trapezoidal on the design's samples), converted to
+    Earth-relative (:func:`~aeroassist.frames.to_relative`: the transport velocity
+    ``omega r cos(latitude)`` east) and put into (29).  The design is not changed: its
+    optimisation still uses the inertial speed; this is the heating a vehicle flying it sees.
+
+    Parameters
+    ----------
+    design : GuidanceDesign
+    omega : float, optional
+        Earth rotation rate, rad/s (default the problem's; 0: the report's world, where the
+        relative figures are the inertial ones).
+
+    Returns
+    -------
+    DesignHeating
+    """
+    problem = design.problem
+    w = problem.earth.rotation_rad_s if omega is None else float(omega)
+    mu = problem.earth.mu_km3_s2
+    V, g, t, cl = design.V, design.gamma, design.t, design.C_L
+    r = mu / (design.e + 0.5 * V * V)  # e = mu/r - V^2/2 (16, 18)
+    rate = V * np.cos(g) / r
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))])
+    o = problem.orbits
+    lat, psi, lon = great_circle(o.entry_latitude_rad, o.entry_heading_rad, s)
+    rel = to_relative(SphericalState(r, V, g, psi, lat, lon), w)
+    path = time_functions(problem).path
+    q_in, q_rel = (np.asarray(path(r[None, :], v[None, :], cl[None, :])[2]).ravel()
+                   for v in (V, np.asarray(rel.V)))
+    peak_in = float(design.summary["peak_qdot_w_cm2"])
+    # omega = 0: the frames coincide (to_relative is the identity) -- the design's own figure
+    peak_rel = peak_in if w == 0.0 else float(np.max(q_rel))
+    return DesignHeating(w, t, s, lat, psi, V, np.asarray(rel.V), q_in, q_rel, peak_in,
+                         peak_rel)
