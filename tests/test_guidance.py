@@ -290,6 +290,34 @@ def test_closed_loop_hits_the_inertial_exit_in_any_orbit_plane(report_problem, i
     assert f.peak_qdot_w_cm2 <= 1.1 * h.peak_relative_w_cm2
 
 
+def test_design_samples_the_optimum_densely(report_problem):
+    """The engine's Solution has its collocation nodes only (416 here); the design keeps them
+    and adds energies uniform in e from the Solution's interpolant.  From the nodes alone the
+    closed loop failed on a dispersion it flies (measured: seed 1 sample 43 in the full rotating
+    truth, 32 of 33 re-plans failed, skip-out; from the dense design 3 of 72, exit)."""
+    from aeroassist.guidance.design import DENSE_POINTS
+    from aeroassist.solvers import solve
+
+    d = design(report_problem)
+    sol = solve(report_problem)
+    tr = sol.trajectory
+    assert d.e.size >= DENSE_POINTS and np.all(np.diff(d.e) > 0) and np.all(np.diff(d.t) > 0)
+    at = np.searchsorted(d.e, tr["e"])
+    assert np.array_equal(d.e[at], tr["e"]) and np.array_equal(d.C_L[at], tr["C_L"])
+    assert np.array_equal(d.t[at], tr["t"]) and np.array_equal(d.p_gamma[at], tr["p_gamma"])
+    f = fly(d, ClosedLoop(), DispersionModel().sample_index(1, 43),
+            settings=TruthSettings(model="full"))
+    assert f.outcome == "exit" and f.failed_updates <= 5
+    assert abs(f.delta_v2_error_km_s) < 0.005
+
+
+@pytest.mark.parametrize("field", ["t_max_s", "max_step_s", "trajectory_step_s"])
+def test_truth_settings_reject_non_positive_times(field):
+    # (the check used to sit after a return statement, unreachable)
+    with pytest.raises(ValueError, match="must be > 0"):
+        TruthSettings(**{field: 0.0})
+
+
 def test_design_heating_with_the_earth_relative_speed(report_problem):
     """Issue 10: the design (energy model, non-rotating plane, inertial speed in (29)) placed on
     its orbit plane's great circle and put into (29) with the Earth-relative speed."""
@@ -300,7 +328,10 @@ def test_design_heating_with_the_earth_relative_speed(report_problem):
     d0 = design(report_problem)
     h0 = design_heating(d0, omega=0.0)
     assert np.array_equal(h0.qdot_relative, h0.qdot_inertial)
-    assert float(np.max(h0.qdot_inertial)) == d0.summary["peak_qdot_w_cm2"]
+    # the design's figure is its Solution's (the engine's collocation nodes); the design's
+    # samples are denser (design._dense) and find the peak a little higher (4e-6 relative)
+    assert float(np.max(h0.qdot_inertial)) == pytest.approx(d0.summary["peak_qdot_w_cm2"],
+                                                            rel=1e-5)
     assert h0.peak_relative_w_cm2 == h0.peak_inertial_w_cm2 == d0.summary["peak_qdot_w_cm2"]
     still = dataclasses.replace(d0, problem=report_problem.replace(
         earth=dataclasses.replace(report_problem.earth, rotation_rad_s=0.0)))

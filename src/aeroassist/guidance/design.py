@@ -34,6 +34,8 @@ from ..solvers.fast import CACHE_DIR
 DEFAULT_TABLE_BIASES = (0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3)
 #: Energies per stored trajectory (uniform in the nominal pass's time).
 DEFAULT_TABLE_POINTS = 401
+#: At least this many samples of the nominal pass (:func:`_dense`).
+DENSE_POINTS = 6001
 
 _SOURCE_PACKAGES = ("solvers", "ocp", "dynamics", "models")
 
@@ -134,10 +136,35 @@ def _unique(e, *arrays):
     return (np.asarray(e)[keep], *(np.asarray(a)[keep] for a in arrays))
 
 
+def _dense(sol, e, t, V, g, pV, pg, cl):
+    """The samples at the solution's nodes and at :data:`DENSE_POINTS` energies uniform in e.
+
+    The compiled engine's Solution has its (few hundred) collocation nodes only; the closed
+    loop's nominal plan and grid are built from the design's samples, and from 416 nodes it
+    fails where it did not from the 5,880-7,985 samples of collocation or multiple shooting
+    (measured, full rotating truth, seed 1 sample 43: 32 of 33 re-plans failed and a skip-out,
+    against 3 of 72 and an exit).  Between the nodes the values are the Solution's own
+    interpolant (``extra["costate_of_e"]``: cubic Hermite through the TPBVP slopes) and the
+    monotone cubic of t(e); at the nodes they are unchanged.
+    """
+    from scipy.interpolate import PchipInterpolator
+
+    ct = sol.extra.get("costate_of_e")
+    if ct is None or e.size >= DENSE_POINTS:
+        return e, t, V, g, pV, pg, cl
+    grid = np.union1d(e, np.linspace(e[0], e[-1], DENSE_POINTS))
+    Z = ct(grid)
+    at = np.searchsorted(grid, e)  # the nodes keep their values exactly
+    Z[:, at] = np.vstack([V, g, pV, pg])
+    c = np.asarray(ct.control(grid), float)
+    c[at] = cl
+    return grid, PchipInterpolator(e, t)(grid), Z[0], Z[1], Z[2], Z[3], c
+
+
 def _from_solution(sol, problem, fingerprint, table=None) -> GuidanceDesign:
     tr = sol.trajectory
-    e, t, V, g, pV, pg, cl = _unique(tr["e"], tr["t"], tr["V"], tr["gamma"], tr["p_V"],
-                                     tr["p_gamma"], tr["C_L"])
+    e, t, V, g, pV, pg, cl = _dense(sol, *_unique(tr["e"], tr["t"], tr["V"], tr["gamma"],
+                                                  tr["p_V"], tr["p_gamma"], tr["C_L"]))
     s = sol.summary()
     summary = {k: s[k] for k in ("cost", "flight_time_s", "min_altitude_km", "peak_qdot_w_cm2",
                                  "peak_load_g", "exit_V", "exit_gamma", "delta_v2_km_s",

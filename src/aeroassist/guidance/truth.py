@@ -99,13 +99,13 @@ class TruthSettings:
         if self.control is not None and self.model != "full":
             raise ValueError("control = bank: needs model = 'full' (the planar equations (7)-(9) "
                              "have no heading to bank into)")
+        if not self.t_max_s > 0 or not self.max_step_s > 0 or not self.trajectory_step_s > 0:
+            raise ValueError("t_max_s, max_step_s and trajectory_step_s must be > 0")
 
     @property
     def control_name(self) -> str:
         """``"lift"`` (C_L commanded) or ``"bank"``."""
         return "lift" if self.control is None else self.control.name
-        if not self.t_max_s > 0 or not self.max_step_s > 0 or not self.trajectory_step_s > 0:
-            raise ValueError("t_max_s, max_step_s and trajectory_step_s must be > 0")
 
 
 @dataclass(frozen=True)
