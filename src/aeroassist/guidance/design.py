@@ -272,7 +272,11 @@ def design(problem, *, table_biases=None, table_points: int = DEFAULT_TABLE_POIN
             from ..solvers.direct import solve_direct
 
             indirect = nominal
-            nominal = solve_direct(planar, throw=False)
+            # the automatic guess of a bounded problem solved the direct method already and
+            # ended with its verdict (RELAXED_CONTROL) when the indirect methods have no
+            # extremal to converge to: that is the same pass, not solved a second time
+            nominal = (indirect if indirect.method == "direct"
+                       else solve_direct(planar, throw=False))
             # RELAXED_CONTROL: the optimum flies vertical lift between the bounds at the
             # bounds' drag (a chattering C_L) -- what a bank-angle vehicle flies by rolling
             if nominal.status not in (Status.SUCCESS, Status.VERIFICATION_FAILED,
