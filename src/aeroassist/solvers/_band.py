@@ -9,6 +9,14 @@ assembled in C from the point function's output, costs a fraction of it.  It is 
 factorisation of the exported re-planner (:mod:`aeroassist.solvers.export`, ``gbtrf``) with the
 sizes as arguments, compiled once with the system compiler and cached (key: a hash of the
 source).  Without a working compiler the engine keeps LAPACK (:func:`kernel` returns None).
+
+The engine's default factorisation is the condensed one (``aa_cfactor``/``aa_csolve``): each
+interval's 4 (d - 1) interior unknowns are eliminated inside the interval's 4 d rows (row
+pivoting within the interval, as collocation codes such as COLNEW do), which leaves a band in
+the N + 1 mesh-point nodes with kl = ku = 5, factored by ``aa_gbtrf``.  The same linear system
+with about a third of the band LU's arithmetic (N = 87, d = 5: 0.26 ms against 0.54 ms with
+the band assembly, measured on the shared 2-core machine); a zero pivot inside an interval
+falls back to the band LU, which pivots across intervals.
 """
 
 from __future__ import annotations
@@ -165,6 +173,138 @@ void aa_gbtrs(int n, int kl, int ku, int ld, const double *ab, const int *piv, d
     }
   }
 }
+
+/* The condensed factorisation of the collocation Jacobian (the same matrix as aa_band): on each
+ * interval k the 4 (d - 1) unknowns of the interior nodes are eliminated from its 4 d rows by
+ * Gaussian elimination with row pivoting inside the interval (the local matrix: rows (j, c),
+ * j = 1..d; columns the interior nodes l = 1..d-1, then the nodes l = 0 and l = d, the mesh
+ * points k and k + 1), leaving 4 rows in the mesh-point unknowns; those 4 (N + 1) rows with the
+ * boundary rows form a band with kl = ku = 5, factored by aa_gbtrf.  loc (N, 4d, 4(d+1)) row
+ * major, lpiv (N, 4(d-1)), abc (16, 4(N+1)) column major, cpiv (4(N+1)).  Returns 0, -1 for a
+ * zero pivot in an interval, or the band's aa_gbtrf code. */
+int aa_cfactor(int N, int d, const double *h, const double *A, const double *out, long M,
+               const double *exit_w, double *loc, int *lpiv, double *abc, int *cpiv) {
+  const int nr = 4 * d, ni = 4 * (d - 1), nc = 4 * (d + 1), nn = 4 * (N + 1);
+  const int kl = 5, ku = 5, ld = 16, kv = 10;
+  memset(abc, 0, sizeof(double) * (size_t)ld * nn);
+  for (int k = 0; k < N; ++k) {
+    double *L = loc + (long)k * nr * nc;
+    int *pv = lpiv + (long)k * ni;
+    for (int j = 1; j <= d; ++j)
+      for (int c = 0; c < 4; ++c) {
+        double *row = L + ((j - 1) * 4 + c) * nc;
+        for (int l = 0; l <= d; ++l) {
+          int col0 = l == 0 ? ni : (l == d ? ni + 4 : (l - 1) * 4);
+          for (int cp = 0; cp < 4; ++cp) {
+            double v;
+            if (l == 0) {
+              v = (c == cp) ? -1.0 : 0.0;
+            } else {
+              const double Jv = out[(long)(4 + c + 4 * cp) * M + (long)k * d + l];
+              v = ((j == l && c == cp) ? 1.0 : 0.0) - h[k] * A[(j - 1) * d + (l - 1)] * Jv;
+            }
+            row[col0 + cp] = v;
+          }
+        }
+      }
+    for (int q = 0; q < ni; ++q) {
+      int p = q;
+      double amax = fabs(L[q * nc + q]);
+      for (int r = q + 1; r < nr; ++r) {
+        double a = fabs(L[r * nc + q]);
+        if (a > amax) amax = a, p = r;
+      }
+      pv[q] = p;
+      if (amax == 0.0) return -1;
+      if (p != q) /* columns q.. only: the multipliers stay where they were made (dgbtf2) */
+        for (int c = q; c < nc; ++c) {
+          double t = L[q * nc + c];
+          L[q * nc + c] = L[p * nc + c];
+          L[p * nc + c] = t;
+        }
+      const double *rq = L + q * nc;
+      const double rp = 1.0 / rq[q];
+      for (int r = q + 1; r < nr; ++r) {
+        double *rr = L + r * nc;
+        double m = rr[q] * rp;
+        rr[q] = m;
+        if (m != 0.0)
+          for (int c = q + 1; c < nc; ++c) rr[c] -= m * rq[c];
+      }
+    }
+    for (int i = 0; i < 4; ++i) {
+      const double *rr = L + (ni + i) * nc;
+      int grow = 2 + 4 * k + i;
+      for (int m = 0; m < 8; ++m) {
+        int gcol = 4 * k + m;
+        abc[(kv + grow - gcol) + (long)gcol * ld] = rr[ni + m];
+      }
+    }
+  }
+#define ABC(i, j) abc[(kv + (i) - (j)) + (long)(j) * ld]
+  ABC(0, 0) = 1.0;
+  ABC(1, 1) = 1.0;
+  if (exit_w == 0) {
+    ABC(nn - 2, nn - 4) = 1.0;
+    ABC(nn - 1, nn - 3) = 1.0;
+  } else {
+    ABC(nn - 2, nn - 4) = -exit_w[0];
+    ABC(nn - 1, nn - 3) = -exit_w[1];
+    ABC(nn - 2, nn - 2) = 1.0;
+    ABC(nn - 1, nn - 1) = 1.0;
+  }
+#undef ABC
+  return aa_gbtrf(nn, kl, ku, ld, abc, cpiv);
+}
+
+/* Solve with the factors of aa_cfactor: b (n) in the residual's row order in, x (n) in the
+ * point-major unknown order out; work (N 4d + 4 (N + 1)). */
+void aa_csolve(int N, int d, const double *loc, const int *lpiv, const double *abc,
+               const int *cpiv, const double *b, double *x, double *work) {
+  const int nr = 4 * d, ni = 4 * (d - 1), nc = 4 * (d + 1), nn = 4 * (N + 1);
+  const int n = 4 * (N * d + 1);
+  double *y = work + (long)N * nr;
+  y[0] = b[0];
+  y[1] = b[1];
+  y[nn - 2] = b[n - 2];
+  y[nn - 1] = b[n - 1];
+  for (int k = 0; k < N; ++k) {
+    const double *L = loc + (long)k * nr * nc;
+    const int *pv = lpiv + (long)k * ni;
+    double *v = work + (long)k * nr;
+    memcpy(v, b + 2 + 4L * k * d, sizeof(double) * nr);
+    for (int q = 0; q < ni; ++q) {
+      int p = pv[q];
+      if (p != q) {
+        double t = v[q];
+        v[q] = v[p];
+        v[p] = t;
+      }
+      double vq = v[q];
+      if (vq != 0.0)
+        for (int r = q + 1; r < nr; ++r) v[r] -= L[r * nc + q] * vq;
+    }
+    for (int i = 0; i < 4; ++i) y[2 + 4 * k + i] = v[ni + i];
+  }
+  aa_gbtrs(nn, 5, 5, 16, abc, cpiv, y);
+  for (int k = 0; k < N; ++k) {
+    const double *L = loc + (long)k * nr * nc;
+    double *v = work + (long)k * nr;
+    const double *yj = y + 4 * k; /* nodes k (4) and k + 1 (4): contiguous */
+    double xi[4 * 8];
+    for (int q = ni - 1; q >= 0; --q) {
+      const double *rq = L + q * nc;
+      double t = v[q];
+      for (int c = q + 1; c < ni; ++c) t -= rq[c] * xi[c];
+      for (int m = 0; m < 8; ++m) t -= rq[ni + m] * yj[m];
+      xi[q] = t / rq[q];
+    }
+    double *xk = x + 4L * k * d;
+    for (int c = 0; c < 4; ++c) xk[c] = yj[c];
+    memcpy(xk + 4, xi, sizeof(double) * ni);
+  }
+  for (int c = 0; c < 4; ++c) x[n - 4 + c] = y[nn - 4 + c];
+}
 """
 
 _KERNEL: list = []
@@ -191,6 +331,12 @@ class Kernel:
         self._res = lib.aa_residual
         self._res.argtypes = [i, i, p, p, p, p, lg, p, p, p, p]
         self._res.restype = None
+        self._cf = lib.aa_cfactor
+        self._cf.argtypes = [i, i, p, p, p, lg, p, p, p, p, p]
+        self._cf.restype = i
+        self._cs = lib.aa_csolve
+        self._cs.argtypes = [i, i, p, p, p, p, p, p, p]
+        self._cs.restype = None
         self._lib = lib
 
     def residual(self, N, d, h, A, W, out, t_start, t_end, exit_w=None) -> np.ndarray:
@@ -241,6 +387,41 @@ class Kernel:
         x = np.array(b, dtype=float, order="C")
         self._trs(ab.shape[1], kl, ku, ab.shape[0], ab.ctypes.data, piv.ctypes.data, x.ctypes.data)
         return x
+
+
+    def condensed(self, N, d, h, A, out, exit_w=None):
+        """Factor the Jacobian by condensation (``aa_cfactor``): ``(info, solve)``, info != 0 for
+        a zero pivot; ``solve(b)`` returns ``J^-1 b`` (a new array)."""
+        nr, ni, nc, nn = 4 * d, 4 * (d - 1), 4 * (d + 1), 4 * (N + 1)
+        loc = np.empty(N * nr * nc)
+        lpiv = np.empty(N * ni, dtype=np.int32)
+        abc = np.empty(16 * nn)
+        cpiv = np.empty(nn, dtype=np.int32)
+        work = np.empty(N * nr + nn)
+        info = self._cf(
+            N,
+            d,
+            h.ctypes.data,
+            A.ctypes.data,
+            out.ctypes.data,
+            out.shape[1],
+            None if exit_w is None else exit_w.ctypes.data,
+            loc.ctypes.data,
+            lpiv.ctypes.data,
+            abc.ctypes.data,
+            cpiv.ctypes.data,
+        )
+        n = 4 * (N * d + 1)
+        args = (loc.ctypes.data, lpiv.ctypes.data, abc.ctypes.data, cpiv.ctypes.data)
+        keep = (loc, lpiv, abc, cpiv, work)
+
+        def solve(b, keep=keep) -> np.ndarray:
+            b = np.ascontiguousarray(b, dtype=float)
+            x = np.empty(n)
+            self._cs(N, d, *args, b.ctypes.data, x.ctypes.data, work.ctypes.data)
+            return x
+
+        return info, solve
 
 
 def kernel() -> Kernel | None:

@@ -26,10 +26,12 @@ the models with c2bar = 1 and 2.  The density factor is the symbolic factor of
 model (a different compiled function per bounds; the law's branches are built from floats).
 
 **Newton.**  The Jacobian is block-banded (each interval couples its d + 1 nodes) with kl = ku =
-4d + 2 in the point-major ordering; it is factored by LAPACK's banded LU (``dgbsv``).  The step is
-damped by a residual line search.  When Newton fails from a warm start (a Solution of a
-neighbouring problem), the one homotopy follows the parameters P from the guess's to the
-problem's.
+4d + 1 in the point-major ordering.  It is factored by condensation (each interval's interior
+nodes eliminated inside the interval, then a band with kl = ku = 5 in the mesh-point nodes:
+:mod:`._band`), else by a banded LU of the whole matrix.  The step is damped by Deuflhard's
+natural monotonicity test (or a residual decrease), with a chord step in the quadratic phase
+(:func:`_newton`).  When Newton fails from a warm start (a Solution of a neighbouring problem),
+the one homotopy follows the parameters P from the guess's to the problem's.
 
 **Mesh.**  After convergence the defect ``|P'(s) - f(P(s))|`` of each interval's polynomial is
 measured between its nodes; intervals above the tolerance are split and the problem is re-solved
@@ -82,6 +84,24 @@ N_PARAMS = 8
 #: A switching point of the control law counts as on the mesh within this distance (in s): the
 #: law is continuous there with a kink, so a miss of delta costs O(delta^2) locally.
 PIN_TOL = 1e-8
+
+#: Newton's full step is followed by the simplified (chord) correction it has already computed
+#: when that correction is below this fraction of the step (Deuflhard's contraction estimate
+#: theta: the quadratic phase), see :func:`_newton`.  Measured on the warm rows of
+#: benchmarks/bench_speed.py: 0.25 takes chord steps too early (density x1.3: 14 iterations
+#: instead of 12), 0.03 saves one iteration on c2bar, entry gamma and the bounded row.
+CHORD_THETA = 0.03
+
+#: The chord step in the Newton of :func:`solve_engine` (a switch for the tests and benchmarks:
+#: the converged answer is the same, only the iterations differ).
+CHORD = True
+
+#: Factor the Newton matrix by condensation (``_band.Kernel.condensed``) rather than the band
+#: LU of the whole matrix (a switch for the tests and benchmarks; the same linear system).
+CONDENSE = True
+
+#: Newton iterations of the exact exit from a penalty plan (:func:`replan_engine`).
+POLISH_ITER = 8
 
 
 @dataclass(frozen=True, slots=True)
@@ -465,6 +485,10 @@ def _factor(mesh: _Mesh, out, exit_w=None):
     pivot), by the compiled kernel of :mod:`._band` or LAPACK (the same algorithm)."""
     kern = _band.kernel()
     kl, ku = mesh.kl, mesh.ku
+    if kern is not None and CONDENSE:
+        info, solve = kern.condensed(mesh.N, mesh.d, mesh.h, mesh.A, out, exit_w)
+        if info != -1:  # -1: a zero pivot inside an interval; the band LU pivots across them
+            return info, solve
     if kern is not None:
         ab = np.empty((mesh.ld, mesh.n), order="F")
         piv = np.empty(mesh.n, dtype=np.int32)
@@ -476,14 +500,23 @@ def _factor(mesh: _Mesh, out, exit_w=None):
     return info, lambda b: lapack.dgbtrs(lu, kl, ku, b, lpiv)[0]
 
 
-def _newton(mesh: _Mesh, fn, W, P, t_start, t_end, *, tol: float, max_iter: int, exit_w=None):
+def _newton(
+    mesh: _Mesh, fn, W, P, t_start, t_end, *, tol: float, max_iter: int, exit_w=None, chord=False
+):
     """Damped Newton on the collocation equations; returns (W, status, detail, nit, rmax).
 
     The step length follows Deuflhard's natural monotonicity test (the simplified Newton
     correction at the trial point, with the same factorisation, must shrink; scale-invariant,
     which matters for the co-states' very different sizes), with a decrease of the residual
-    accepted too.  The band is assembled and factored by the compiled kernel of
-    :mod:`._band` (LAPACK's ``dgbtrf``/``dgbtrs`` without a compiler: the same algorithm).
+    accepted too.  The matrix is factored by the compiled kernel of :mod:`._band`: by
+    condensation of each interval's interior nodes (:data:`CONDENSE`), else the band LU of the
+    whole matrix (LAPACK's ``dgbtrf``/``dgbtrs`` without a compiler).
+
+    With ``chord``, a full step whose simplified correction ``dxbar`` is below
+    :data:`CHORD_THETA` times the step (the quadratic phase) is followed by that correction
+    too (a chord step: no new factorisation, one more evaluation), kept when the residual
+    falls.  ``nit`` counts factorisations.  Newton still solves the same equations to the
+    same tolerance: the chord step only changes the iterates.
     """
     if exit_w is not None:
         exit_w = np.ascontiguousarray(exit_w, dtype=float)
@@ -540,6 +573,20 @@ def _newton(mesh: _Mesh, fn, W, P, t_start, t_end, *, tol: float, max_iter: int,
                     or float(np.max(np.abs(rt))) <= tol
                 ):
                     W, (r, raw) = Wt, o2
+                    if (
+                        chord
+                        and alpha == 1.0
+                        and ndxb <= CHORD_THETA * ndx
+                        and float(np.max(np.abs(rt))) > tol
+                    ):
+                        # the simplified correction dwb is at hand: take it too (a chord step
+                        # with the same factorisation), kept if the residual falls
+                        o3 = evaluate(Wt + dwb.reshape(-1, 4).T)
+                        if o3 is not None and (
+                            float(np.linalg.norm(o3[0])) < nrt
+                            or float(np.max(np.abs(o3[0]))) <= tol
+                        ):
+                            W, (r, raw) = Wt + dwb.reshape(-1, 4).T, o3
                     break
                 # the step the monotonicity model predicts, at most halving
                 denom = float(np.linalg.norm(dwb - (1.0 - alpha) * dw))
@@ -837,7 +884,7 @@ def solve_engine(
     t_start, t_end = _targets(problem, D)
     nit_total, passes, hom_steps = 0, 0, 0
     W, status, detail, nit, rmax = _newton(
-        mesh, fn, W, P, t_start, t_end, tol=opts.tol, max_iter=opts.max_iter
+        mesh, fn, W, P, t_start, t_end, tol=opts.tol, max_iter=opts.max_iter, chord=CHORD
     )
     nit_total += nit
     retries = 0
@@ -1033,6 +1080,15 @@ def replan_engine(
             nit += it
             if status == Status.SUCCESS:
                 break
+        if status == Status.SUCCESS and used == "penalty" and modes[0] == "exact":
+            # the exact exit failed from the warm start but the penalty plan (its exit miss is
+            # p(e2) / W) is a start close to the exact plan: a few Newton steps from it
+            We, st, _, it, rm = _newton(
+                mesh, fn, W.copy(), P, t_start, t_end, tol=opts.tol, max_iter=POLISH_ITER
+            )
+            nit += it
+            if st == Status.SUCCESS:
+                W, rmax, used = We, rm, "exact"
         if status != Status.SUCCESS and homotopy_budget > 0:
             # from the previous plan's own boundary states (its nodes solve for these)
             ends0 = (W_prev[:2, 0].copy(), W_prev[:2, -1].copy())
@@ -1085,7 +1141,7 @@ def _resolve(mesh, new_b, W, fn, P, t_start, t_end, opts, radau):
     new = _mesh(np.asarray(new_b, float), radau)
     W_new = mesh.evaluate(W, new.s)
     W_new, status, detail, nit, rmax = _newton(
-        new, fn, W_new, P, t_start, t_end, tol=opts.tol, max_iter=opts.max_iter
+        new, fn, W_new, P, t_start, t_end, tol=opts.tol, max_iter=opts.max_iter, chord=CHORD
     )
     return W_new, new, status, detail, nit, rmax
 
