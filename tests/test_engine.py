@@ -165,6 +165,83 @@ def test_compiled_band_and_lu_equal_numpy_and_lapack(report_pair):
         assert np.max(np.abs(x - x_ref)) <= 1e-9 * np.max(np.abs(x_ref))
 
 
+def test_condensed_factorisation_solves_the_same_system_as_the_band_lu(report_pair):
+    """The engine's default factorisation (interior nodes eliminated per interval, then a band
+    in the mesh points: _band.Kernel.condensed) against the band LU of the whole matrix,
+    off the solution, both exit modes."""
+    from aeroassist.solvers import _band
+
+    kern = _band.kernel()
+    if kern is None:
+        pytest.skip("no C compiler: the engine uses LAPACK")
+    _, en = report_pair
+    g = en.extra["engine"]
+    mesh = E._Mesh(g["mesh"], Radau(5))
+    W = g["W"] * (1.0 + 0.01 * np.sin(np.arange(g["W"].size)).reshape(g["W"].shape))
+    raw = E.point_function(en.problem).raw(mesh.s, W, g["P"])
+    ts, te = E._targets(en.problem, g["D"])
+    for exit_w in (None, np.array([3.0e4, 2.0e5])):
+        b = -kern.residual(mesh.N, mesh.d, mesh.h, mesh.A, W, raw, ts, te, exit_w)
+        ab = np.empty((mesh.ld, mesh.n), order="F")
+        kern.band(mesh.N, mesh.d, mesh.h, mesh.A, raw, mesh.kl, mesh.ku, mesh.ld, ab, exit_w)
+        piv = np.empty(mesh.n, dtype=np.int32)
+        assert kern.factor(ab, mesh.kl, mesh.ku, piv) == 0
+        x_ref = kern.solve(ab, mesh.kl, mesh.ku, piv, b)
+        info, solve_c = kern.condensed(mesh.N, mesh.d, mesh.h, mesh.A, raw, exit_w)
+        assert info == 0
+        x = solve_c(b)
+        # different pivots and sums, amplified by the conditioning 1 % off the solution (as in
+        # the test above: steps of 1e14)
+        assert np.max(np.abs(x - x_ref)) <= 1e-9 * np.max(np.abs(x_ref))
+
+
+def test_warm_iterations_and_the_predictors_leave_the_answer_unchanged(report_pair, monkeypatch):
+    """Work counters of the warm path (Newton factorisations, not timings) and the converged J
+    with and without each device that only moves the iterates: the chord step, the
+    condensed factorisation, the density tangent predictor.  Regression values: the "nit"
+    column of ``python benchmarks/bench_speed.py`` (the same warm rows): c2bar 1 (2 without
+    the chord step), entry gamma +0.05 deg 4 (5), density x1.1 6 (10 without the predictor,
+    measured by the same calls with the predictor replaced); J the same to 5e-14 relative."""
+    import dataclasses
+    import math
+
+    _, en = report_pair
+    p = en.problem
+    ent = p.entry
+    rows = {
+        "c2": TransferProblem.report_case(1.1),
+        "gamma": p.replace(
+            entry=dataclasses.replace(ent, gamma_rad=ent.gamma_rad + math.radians(0.05))
+        ),
+        "density": TransferProblem.report_case(
+            1.0, atmosphere=PerturbedAtmosphere(p.atmosphere, density_bias=1.1)
+        ),
+    }
+
+    def run():
+        out = {k: solve(q, method="engine", guess=en, verify=False) for k, q in rows.items()}
+        assert all(w.success for w in out.values())
+        return out
+
+    ref = run()
+    assert ref["c2"].nit == 1 and ref["gamma"].nit <= 4 and ref["density"].nit <= 6
+    variants = {
+        "no chord": ("CHORD", False),
+        "band LU": ("CONDENSE", False),
+        "no predictor": ("_density_tangent", lambda mesh, fn, W, P_old, k_new: W),
+    }
+    for name, (attr, value) in variants.items():
+        with monkeypatch.context() as m:
+            m.setattr(E, attr, value)
+            other = run()
+        for k, w in other.items():
+            assert abs(w.cost - ref[k].cost) <= 1e-12 * ref[k].cost, (name, k)
+        if name == "no chord":
+            assert other["c2"].nit == 2 and other["gamma"].nit > ref["gamma"].nit
+        if name == "no predictor":
+            assert other["density"].nit >= ref["density"].nit + 3
+
+
 def test_warm_solves_reuse_the_compiled_function(report_pair):
     ms, en = report_pair
     before = E.CODE_GENERATIONS
@@ -181,8 +258,8 @@ def test_warm_solves_reuse_the_compiled_function(report_pair):
     assert E.CODE_GENERATIONS == before
     assert warm.success and warm2.success and warm3.success
     assert warm.nit <= 4
-    # the first-order (tangent) density predictor: 6 Newton iterations in all (measured; 9 with
-    # the altitude-shift predictor, 11 from the unchanged nodes)
+    # the first-order (tangent) density predictor: 6 Newton iterations in all (measured; 10
+    # from the unchanged nodes)
     assert warm3.nit <= 7
     # the warm c2bar = 1.1 solve against multiple shooting started from the same warm guess
     ref = solve_multiple_shooting(c2, ms, tol=1e-12, verify=False)
