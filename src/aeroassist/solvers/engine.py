@@ -85,6 +85,11 @@ N_PARAMS = 8
 #: law is continuous there with a kink, so a miss of delta costs O(delta^2) locally.
 PIN_TOL = 1e-8
 
+#: Where :func:`_switches` looks for sign changes: ``"nodes"`` (the collocation nodes) or
+#: ``"fine"`` (2d + 2 points per interval on the polynomials, the earlier scan: 2.6 times the
+#: points plus the interpolation; the same switches on the report's bounded case).
+SWITCH_SCAN = "nodes"
+
 #: Newton's full step is followed by the simplified (chord) correction it has already computed
 #: when that correction is below this fraction of the step (Deuflhard's contraction estimate
 #: theta: the quadratic phase), see :func:`_newton`.  Measured on the warm rows of
@@ -609,11 +614,16 @@ def _switches(mesh: _Mesh, fn, W, P) -> np.ndarray:
 
     The branch changes where the unbounded minimiser crosses a bound (switching functions 0, 1)
     or, outside the bounds, where the better bound changes (function 2).  Sign changes are
-    bracketed on a fine sampling and bisected to ~1e-13.
+    bracketed between the collocation nodes (d + 1 per interval, where the nodes themselves
+    are the states: no interpolation) and refined by Illinois to ~1e-14.
     """
-    tau = np.linspace(0.0, 1.0, 2 * mesh.d + 2)
-    s = np.unique((mesh.b[:-1, None] + mesh.h[:, None] * tau[None, :]).ravel())
-    sw = fn.lite(s, mesh.evaluate(W, s), P)[3]
+    if SWITCH_SCAN == "nodes":
+        s = mesh.s
+        sw = fn.lite(s, W, P)[3]
+    else:
+        tau = np.linspace(0.0, 1.0, 2 * mesh.d + 2)
+        s = np.unique((mesh.b[:-1, None] + mesh.h[:, None] * tau[None, :]).ravel())
+        sw = fn.lite(s, mesh.evaluate(W, s), P)[3]
     outside = (sw[0] < 0) | (sw[1] > 0)
     lo, hi = [], []
     for i in range(3):
