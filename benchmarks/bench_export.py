@@ -39,6 +39,10 @@ from aeroassist.solvers.export import BUILD_COMMAND, export_replanner
 PROBLEM = TransferProblem.report_case(1.0)
 COLUMNS = ("e", "V", "gamma", "p_V", "p_gamma", "C_L", "t", "J")
 
+#: Bins of the closed loop's Newton-iteration histogram (label, lowest, highest).
+NIT_BINS = (("0", 0, 0), ("1", 1, 1), ("2", 2, 2), ("3", 3, 3), ("4-5", 4, 5), ("6-10", 6, 10),
+            ("11-30", 11, 30), (">30", 31, 10**9))
+
 
 def _run_c(program, **inputs):
     args = [f"{k}={float(v)!r}" for k, v in inputs.items()]
@@ -176,6 +180,13 @@ def bench_closed_loop(args) -> dict:
             "median_cpu_ms": float(np.median(cpu) * 1e3) if cpu else None,
             "p90_cpu_ms": float(np.percentile(cpu, 90) * 1e3) if cpu else None,
             "median_nit": float(np.median(nit)),
+            "nit_percentiles": {q: float(np.percentile(nit, q)) for q in (90, 99)},
+            "max_nit": int(nit.max()),
+            "nit_histogram": {
+                label: int(((nit >= lo) & (nit <= hi)).sum())
+                for label, lo, hi in NIT_BINS
+            },
+            "p99_cpu_ms": float(np.percentile(cpu, 99) * 1e3) if cpu else None,
             "penalty_fraction": float(pen[ok].mean()),
             "exit_fraction": float(exited.mean()),
             "dv2_error_rms_ms": float(np.sqrt(np.nanmean(dv[exited] ** 2))),
@@ -194,6 +205,12 @@ def bench_closed_loop(args) -> dict:
             f"{r['penalty_fraction'] * 100:.1f} %; exit fraction {r['exit_fraction']:.3f}; "
             f"dV2 error rms {r['dv2_error_rms_ms']:.2f} m/s, max "
             f"{r['dv2_error_max_abs_ms']:.2f} m/s; {wall:.0f} s wall"
+        )
+        print(
+            f"  Newton iterations per re-plan: p90 {r['nit_percentiles'][90]:.0f}, p99 "
+            f"{r['nit_percentiles'][99]:.0f}, max {r['max_nit']}; histogram "
+            + ", ".join(f"{k}: {v}" for k, v in r["nit_histogram"].items())
+            + (f"; CPU p99 {r['p99_cpu_ms']:.2f} ms" if cpu else "")
         )
     return out
 

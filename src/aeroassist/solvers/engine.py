@@ -994,11 +994,14 @@ def replan_engine(
     """Re-plan the pass from ``(e0, x0)`` on the mesh of a previous engine plan (no mesh change).
 
     The re-planner of the guidance and of the exported C (:mod:`aeroassist.solvers.export`,
-    which runs this algorithm step for step): the previous plan's mesh on s in [0, 1] is mapped
-    onto [e0, e2]; the nodes start from its polynomials at the new energies (the nodes
-    themselves when e0 and e2 are unchanged); one damped Newton; when it fails, the homotopy
-    from the previous plan's parameters and boundary states (where its nodes solve) to the
-    new ones.  The scales D are the previous plan's.
+    which runs this algorithm step for step, with the exact exit; its linear solver is the
+    band LU of the whole Newton matrix where this function uses the condensed factorisation of
+    :mod:`._band`: the same linear system, plans equal to the Newton tolerance): the previous
+    plan's mesh on s in [0, 1] is mapped onto [e0, e2]; the nodes start from its polynomials
+    at the new energies (the nodes themselves when e0 and e2 are unchanged); one damped Newton
+    (no chord step: the exported C's iterates); when it fails, the homotopy from the previous
+    plan's parameters and boundary states (where its nodes solve) to the new ones.  The scales
+    D are the previous plan's.
 
     Parameters
     ----------
@@ -1020,7 +1023,11 @@ def replan_engine(
         ``(W_V dV^2 + W_gamma dgamma^2)/2`` on the exit miss (transversality ``p(e2) = W
         miss``; late in the pass the exit state is controllable in one direction only, see
         :mod:`aeroassist.solvers.fast`); a tuple is tried in order, Newton in each mode first,
-        then the homotopy in each.  ``extra["exit_mode"]`` says which one converged.
+        then the homotopy in each.  When the first mode is the exact exit and only the penalty
+        converged, at most :data:`POLISH_ITER` Newton iterations of the exact exit start from
+        the penalty plan (measured on the nominal closed-loop flight: a re-plan whose exact
+        Newton fails from the warm start converges from the penalty plan in 4).
+        ``extra["exit_mode"]`` says which one converged.
     exit_weights : (float, float)
         ``(W_V, W_gamma)`` of the penalty, s^2/km^2 and 1/rad^2 (those of the fast re-planner).
     density_predictor : bool

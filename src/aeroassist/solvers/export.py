@@ -13,6 +13,10 @@ density factor, the start energy and state and the exit state are run-time input
 (``aa_inputs`` in ``replanner.h``).  ``main.c`` is a driver: ``key=value`` inputs in, the plan's
 nodes out.  Build: ``make`` or ``cc -O2 -std=c99 -o replan main.c replanner.c aa_data.c
 aa_point.c -lm``.
+
+The Python engine factors the same Newton matrix by condensation (:mod:`._band`); the exported
+C keeps the band LU of the whole matrix (no per-interval workspace): the same linear system, the
+plans equal to the Newton tolerance (``tests/test_export.py``: 1e-10).
 """
 
 from __future__ import annotations
