@@ -15,8 +15,9 @@ interval's 4 (d - 1) interior unknowns are eliminated inside the interval's 4 d 
 pivoting within the interval, as collocation codes such as COLNEW do), which leaves a band in
 the N + 1 mesh-point nodes with kl = ku = 5, factored by ``aa_gbtrf``.  The same linear system
 with about a third of the band LU's arithmetic (N = 87, d = 5: 0.26 ms against 0.54 ms with
-the band assembly, measured on the shared 2-core machine); a zero pivot inside an interval
-falls back to the band LU, which pivots across intervals.
+the band assembly, measured on the shared 2-core machine); a pivot inside an interval below
+1e-13 of the interval block's largest entry falls back to the band LU, which pivots across
+intervals.
 """
 
 from __future__ import annotations
@@ -181,7 +182,8 @@ void aa_gbtrs(int n, int kl, int ku, int ld, const double *ab, const int *piv, d
  * points k and k + 1), leaving 4 rows in the mesh-point unknowns; those 4 (N + 1) rows with the
  * boundary rows form a band with kl = ku = 5, factored by aa_gbtrf.  loc (N, 4d, 4(d+1)) row
  * major, lpiv (N, 4(d-1)), abc (16, 4(N+1)) column major, cpiv (4(N+1)).  Returns 0, -1 for a
- * zero pivot in an interval, or the band's aa_gbtrf code. */
+ * pivot in an interval below 1e-13 of its block's largest entry (or not finite), or the band's
+ * aa_gbtrf code. */
 int aa_cfactor(int N, int d, const double *h, const double *A, const double *out, long M,
                const double *exit_w, double *loc, int *lpiv, double *abc, int *cpiv) {
   const int nr = 4 * d, ni = 4 * (d - 1), nc = 4 * (d + 1), nn = 4 * (N + 1);
@@ -207,6 +209,10 @@ int aa_cfactor(int N, int d, const double *h, const double *A, const double *out
           }
         }
       }
+    double big = 0.0; /* a pivot below 1e-13 of the block's largest entry: let the band LU,
+                         which pivots across intervals, factor the matrix */
+    for (int i = 0; i < nr * nc; ++i)
+      if (fabs(L[i]) > big) big = fabs(L[i]);
     for (int q = 0; q < ni; ++q) {
       int p = q;
       double amax = fabs(L[q * nc + q]);
@@ -215,7 +221,7 @@ int aa_cfactor(int N, int d, const double *h, const double *A, const double *out
         if (a > amax) amax = a, p = r;
       }
       pv[q] = p;
-      if (amax == 0.0) return -1;
+      if (!(amax > 1e-13 * big)) return -1;
       if (p != q) /* columns q.. only: the multipliers stay where they were made (dgbtf2) */
         for (int c = q; c < nc; ++c) {
           double t = L[q * nc + c];

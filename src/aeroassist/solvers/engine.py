@@ -492,7 +492,7 @@ def _factor(mesh: _Mesh, out, exit_w=None):
     kl, ku = mesh.kl, mesh.ku
     if kern is not None and CONDENSE:
         info, solve = kern.condensed(mesh.N, mesh.d, mesh.h, mesh.A, out, exit_w)
-        if info != -1:  # -1: a zero pivot inside an interval; the band LU pivots across them
+        if info != -1:  # -1: a tiny pivot inside an interval; the band LU pivots across them
             return info, solve
     if kern is not None:
         ab = np.empty((mesh.ld, mesh.n), order="F")
