@@ -17,14 +17,15 @@ Rows (report case c2bar = 1, and C_L in [-1, 1]):
   a run-time input of the compiled function), and C_L in [-1, 1] with c2bar 1 -> 1.1;
   one verified warm solve per neighbour is timed too (the "verified" column).
 
-Columns: median and p99 wall time over the repeats, the ratio of the median to a cold
+Columns: median and p99 wall time over the repeats, ("nit") the Newton factorisations and
+("passes") the mesh passes of the last solve, the ratio of the median to a cold
 ``solve_direct(p)`` (IPOPT on the project's direct transcription, Radau degree 5, adaptive mesh,
 unverified; run once per base case), and J's relative error against a reference converged to a
 1e-12 Newton residual on a finer mesh of degree 6 (``Engine(degree=6, tol=1e-12,
 mesh_tol=1e-9)``), itself checked against multiple shooting (CVODES rtol = atol = 1e-12,
 tol 1e-12; the "MS ref" column: its relative difference to the engine reference).
 Wall times depend on the machine's load (printed); the "CPU ms" column is the process CPU time
-(median), which a shared machine's load inflates much less.
+(median, and its 99th percentile), which a shared machine's load inflates much less.
 """
 
 from __future__ import annotations
@@ -72,8 +73,10 @@ def _row(label, times, direct_s, sol, J_ref, ms_rel, verified_s=math.nan):
     p99 = float(np.percentile(ts, 99))
     print(
         f"| {label} | {np.median(ts) * 1e3:.1f} | {p99 * 1e3:.1f} | {np.median(cpu) * 1e3:.1f} | "
+        f"{np.percentile(cpu, 99) * 1e3:.1f} | "
         f"{np.median(ts) / direct_s:.4f} | {rel:+.1e} | {ms:} | {sol.nit} | "
-        f"{sol.extra.get('intervals', '')} | {sol.status.name} | "
+        f"{sol.extra.get('mesh_passes', '')} | {sol.extra.get('intervals', '')} | "
+        f"{sol.status.name} | "
         + (f"{verified_s * 1e3:.0f} |" if math.isfinite(verified_s) else "|"),
         flush=True,
     )
@@ -100,8 +103,8 @@ def main() -> None:
         f"(code generations: {E.CODE_GENERATIONS})"
     )
     header = (
-        "| row | median ms | p99 ms | CPU ms | / IPOPT cold | J rel err | MS ref | nit "
-        "| intervals | status | verified ms |"
+        "| row | median ms | p99 ms | CPU ms | CPU p99 ms | / IPOPT cold | J rel err | MS ref "
+        "| nit | passes | intervals | status | verified ms |"
     )
     rows = []
     for name, p in (("report case", base), ("C_L in [-1, 1]", bounded)):
@@ -194,7 +197,7 @@ def main() -> None:
                 pstats.Stats("/tmp/bench_speed.prof").sort_stats("tottime").print_stats(12)
     print()
     print(header)
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         _row(*r)
     print(f"\nload average at end: {os.getloadavg()}; code generations: {E.CODE_GENERATIONS}")
