@@ -766,26 +766,34 @@ def _start(problem, guess, opts: Engine, radau: Radau):
 def _density_tangent(mesh: _Mesh, fn, W, P_old, k_new: float) -> np.ndarray:
     """The first-order predictor of the nodes for the density factor ``k_new``: ``W + (k_new -
     k) dW/dk`` with ``dW/dk = -J^-1 dr/dk`` at the previous solution ``W`` (parameters
-    ``P_old``, factor k).  dr/dk is a central difference of the compiled residual (a starting
-    point only: the solution is Newton's on the exact equations); the nodes unchanged if the
-    factorisation fails.  Measured on the report case from c2bar = 1 (Newton iterations on the
-    first mesh, against the altitude-shift predictor :func:`_shift_density`): x0.7 14 (16),
-    x1.1 5 (8), x1.3 9 (10)."""
+    ``P_old``, factor k).  dr/dk is a forward difference of the compiled residual, whose
+    evaluation at k also gives J (a starting point only: the solution is Newton's on the exact
+    equations; two point-function evaluations and one factorisation, not counted in ``nit``);
+    the nodes unchanged if the factorisation fails.  Measured on the report case from c2bar =
+    1 (Newton iterations on the first mesh, against the altitude-shift predictor
+    :func:`_shift_density`): x0.7 14 (16), x1.1 5 (8), x1.3 9 (10); the same counts as the
+    central difference of before, one evaluation fewer.  Measured and not adopted: the
+    tangent in log k (x0.7, x1.3: Newton fails), a second-order Taylor term from a second
+    difference of the residual (one iteration fewer for the cost of about one), two to four
+    continuation steps (more factorisations in all), a Newton step at k_new accepted
+    unconditionally (x0.7: 67), and the mesh and nodes moved with the front of the
+    climb-out near s = 0.89 (it moves by -0.022 in s at x0.7, +0.011 at x1.3; even with the
+    shift taken from the solution: x0.7 11, x1.3 6 on the first mesh)."""
     k = float(P_old[1])
     dk = 1e-6 * k
     z2 = np.zeros(2)
-    r = []
-    for sign in (1.0, -1.0):
-        Pk = np.array(P_old, float)
-        Pk[1] = k + sign * dk
-        r.append(_residual(mesh, W, fn.raw(mesh.s, W, Pk), z2, z2))
-    out = fn.raw(mesh.s, W, np.asarray(P_old, float))
+    P0 = np.array(P_old, float)
+    out = fn.raw(mesh.s, W, P0)
     if not np.all(np.isfinite(out[:20])):
         return W
+    Pk = P0.copy()
+    Pk[1] = k + dk
+    r1 = _residual(mesh, W, fn.raw(mesh.s, W, Pk), z2, z2)
+    r0 = _residual(mesh, W, out, z2, z2)
     info, solve = _factor(mesh, out)
     if info != 0:
         return W
-    T = solve(-(r[0] - r[1]) / (2.0 * dk)).reshape(-1, 4).T
+    T = solve(-(r1 - r0) / dk).reshape(-1, 4).T
     Wn = W + (k_new - k) * T
     return Wn if np.all(np.isfinite(Wn)) else W
 
