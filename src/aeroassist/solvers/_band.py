@@ -315,8 +315,10 @@ void aa_csolve(int N, int d, const double *loc, const int *lpiv, const double *a
 
 _KERNEL: list = []
 
-#: Compiler flags (part of the cache key).
-FLAGS = "-O2"
+#: Compiler flags (part of the cache key).  -O3 vectorises the condensation's row updates
+#: (aa_cfactor 0.46 against 0.60 ms at -O2 at N = 87, d = 5, load 6; the same IEEE arithmetic:
+#: no -ffast-math, and baseline x86-64 has no fused multiply-add to contract into).
+FLAGS = "-O3"
 
 
 class Kernel:

@@ -569,21 +569,16 @@ def _newton(
             o2 = evaluate(Wt)
             if o2 is not None:
                 rt = o2[0]
+                rtmax = float(np.max(np.abs(rt)))
+                if rtmax <= tol:  # converged: accepted whatever the tests below say
+                    W, (r, raw) = Wt, o2
+                    break
                 nrt = float(np.linalg.norm(rt))
                 dwb = solve(-rt)
                 ndxb = float(np.linalg.norm(dwb))
-                if (
-                    ndxb <= (1.0 - 0.25 * alpha) * ndx
-                    or nrt <= (1.0 - 1e-4 * alpha) * rn
-                    or float(np.max(np.abs(rt))) <= tol
-                ):
+                if ndxb <= (1.0 - 0.25 * alpha) * ndx or nrt <= (1.0 - 1e-4 * alpha) * rn:
                     W, (r, raw) = Wt, o2
-                    if (
-                        chord
-                        and alpha == 1.0
-                        and ndxb <= CHORD_THETA * ndx
-                        and float(np.max(np.abs(rt))) > tol
-                    ):
+                    if chord and alpha == 1.0 and ndxb <= CHORD_THETA * ndx:
                         # the simplified correction dwb is at hand: take it too (a chord step
                         # with the same factorisation), kept if the residual falls
                         o3 = evaluate(Wt + dwb.reshape(-1, 4).T)
