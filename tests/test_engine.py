@@ -198,7 +198,8 @@ def test_condensed_factorisation_solves_the_same_system_as_the_band_lu(report_pa
 def test_warm_iterations_and_the_predictors_leave_the_answer_unchanged(report_pair, monkeypatch):
     """Work counters of the warm path (Newton factorisations, not timings) and the converged J
     with and without each device that only moves the iterates: the chord step, the
-    condensed factorisation, the density tangent predictor.  Regression values: the "nit"
+    condensed factorisation, the density tangent predictor, the tangent from the guess's kept
+    factorisation.  Regression values: the "nit"
     column of ``python benchmarks/bench_speed.py`` (the same warm rows): c2bar 1 (2 without
     the chord step), entry gamma +0.05 deg 4 (5), density x1.1 6 (10 without the predictor,
     measured by the same calls with the predictor replaced); J the same to 5e-14 relative."""
@@ -229,6 +230,7 @@ def test_warm_iterations_and_the_predictors_leave_the_answer_unchanged(report_pa
         "no chord": ("CHORD", False),
         "band LU": ("CONDENSE", False),
         "no predictor": ("_density_tangent", lambda mesh, fn, W, P_old, k_new: W),
+        "no kept factorisation": ("KEEP_FACTORS", 0),
     }
     for name, (attr, value) in variants.items():
         with monkeypatch.context() as m:

@@ -506,7 +506,18 @@ def _factor(mesh: _Mesh, out, exit_w=None):
 
 
 def _newton(
-    mesh: _Mesh, fn, W, P, t_start, t_end, *, tol: float, max_iter: int, exit_w=None, chord=False
+    mesh: _Mesh,
+    fn,
+    W,
+    P,
+    t_start,
+    t_end,
+    *,
+    tol: float,
+    max_iter: int,
+    exit_w=None,
+    chord=False,
+    keep=False,
 ):
     """Damped Newton on the collocation equations; returns (W, status, detail, nit, rmax).
 
@@ -521,7 +532,9 @@ def _newton(
     :data:`CHORD_THETA` times the step (the quadratic phase) is followed by that correction
     too (a chord step: no new factorisation, one more evaluation), kept when the residual
     falls.  ``nit`` counts factorisations.  Newton still solves the same equations to the
-    same tolerance: the chord step only changes the iterates.
+    same tolerance: the chord step only changes the iterates.  With ``keep`` the last
+    factorisation of a converged solve is kept (:func:`_keep_factor`) for the density tangent
+    of a warm start from this solution.
     """
     if exit_w is not None:
         exit_w = np.ascontiguousarray(exit_w, dtype=float)
@@ -541,9 +554,12 @@ def _newton(
     r, raw = out
     nit = 0
     alpha = 1.0
+    solve = None
     while True:
         rmax = float(np.max(np.abs(r)))
         if rmax <= tol:
+            if keep and solve is not None and exit_w is None:
+                _LAST[:] = [(mesh, W, P, solve, r)]
             return W, Status.SUCCESS, "", nit, rmax
         if nit >= max_iter:
             return (
@@ -731,6 +747,9 @@ def _start(problem, guess, opts: Engine, radau: Radau):
             )
             if same:
                 W = g["W"].copy()
+                kept = _FACTORS.pop(_factor_key(mesh, W), None) if _FACTORS else None
+                if kept is not None:  # a guess in use stays among the kept factorisations
+                    _keep_factor(mesh, W, *kept)
                 k_old, k_new = g["P"][1], split_density(problem.atmosphere)[1]
                 if k_new != k_old:
                     W = _density_tangent(mesh, point_function(problem), W, g["P"], k_new)
@@ -758,16 +777,43 @@ def _start(problem, guess, opts: Engine, radau: Radau):
     return mesh, Z / D[:, None], D, None
 
 
+#: The last factorisations of converged solves (:func:`_keep_factor`), newest last.
+_FACTORS: dict = {}
+
+#: The last factorisation of a converged ``_newton(keep=True)`` (solve_engine keeps it when
+#: its nodes are the solution's).
+_LAST: list = []
+
+#: How many :data:`_FACTORS` are kept (each ~0.35 MB at N = 87, d = 5).
+KEEP_FACTORS = 4
+
+
+def _factor_key(mesh: _Mesh, W) -> tuple:
+    return (mesh.d, mesh.b.tobytes(), np.ascontiguousarray(W).tobytes())
+
+
+def _keep_factor(mesh: _Mesh, W, P, solve, r) -> None:
+    """Keep ``solve`` (the Newton matrix's last factorisation, at the iterate one step before
+    the converged nodes ``W``: the tangent of a warm start from W needs no new one) and the
+    residual ``r`` at W for the parameters ``P``."""
+    key = _factor_key(mesh, W)
+    _FACTORS.pop(key, None)
+    _FACTORS[key] = (np.array(P, float), solve, r)
+    while len(_FACTORS) > KEEP_FACTORS:
+        _FACTORS.pop(next(iter(_FACTORS)))
+
+
 def _density_tangent(mesh: _Mesh, fn, W, P_old, k_new: float) -> np.ndarray:
     """The first-order predictor of the nodes for the density factor ``k_new``: ``W + (k_new -
     k) dW/dk`` with ``dW/dk = -J^-1 dr/dk`` at the previous solution ``W`` (parameters
     ``P_old``, factor k).  dr/dk is a forward difference of the compiled residual, whose
     evaluation at k also gives J (a starting point only: the solution is Newton's on the exact
-    equations; two point-function evaluations and one factorisation, not counted in ``nit``);
-    the nodes unchanged if the factorisation fails.  Measured on the report case from c2bar =
-    1 (Newton iterations on the first mesh, against the altitude-shift predictor
-    :func:`_shift_density`): x0.7 14 (16), x1.1 5 (8), x1.3 9 (10); the same counts as the
-    central difference of before, one evaluation fewer.  Measured and not adopted: the
+    equations; two point-function evaluations and one factorisation, not counted in ``nit``,
+    or one evaluation when the solve that gave W kept its last factorisation, see
+    :data:`_FACTORS`); the nodes unchanged if the factorisation fails.  Measured on the
+    report case from c2bar = 1 (Newton iterations on the first mesh, against the
+    altitude-shift predictor :func:`_shift_density`): x0.7 14 (16), x1.1 5 (8), x1.3 9 (10);
+    the same counts as the central difference of before.  Measured and not adopted: the
     tangent in log k (x0.7, x1.3: Newton fails), a second-order Taylor term from a second
     difference of the residual (one iteration fewer for the cost of about one), two to four
     continuation steps (more factorisations in all), a Newton step at k_new accepted
@@ -778,17 +824,22 @@ def _density_tangent(mesh: _Mesh, fn, W, P_old, k_new: float) -> np.ndarray:
     dk = 1e-6 * k
     z2 = np.zeros(2)
     P0 = np.array(P_old, float)
-    out = fn.raw(mesh.s, W, P0)
-    if not np.all(np.isfinite(out[:20])):
-        return W
     Pk = P0.copy()
     Pk[1] = k + dk
-    r1 = _residual(mesh, W, fn.raw(mesh.s, W, Pk), z2, z2)
-    r0 = _residual(mesh, W, out, z2, z2)
-    info, solve = _factor(mesh, out)
-    if info != 0:
-        return W
-    T = solve(-(r1 - r0) / dk).reshape(-1, 4).T
+    kept = _FACTORS.get(_factor_key(mesh, W)) if KEEP_FACTORS else None
+    if kept is not None and np.array_equal(kept[0], P0):
+        _, solve, r0 = kept  # the factorisation of the solve that gave W
+    else:
+        out = fn.raw(mesh.s, W, P0)
+        if not np.all(np.isfinite(out[:20])):
+            return W
+        r0 = _residual(mesh, W, out, z2, z2)
+        info, solve = _factor(mesh, out)
+        if info != 0:
+            return W
+    dr = _residual(mesh, W, fn.raw(mesh.s, W, Pk), z2, z2) - r0
+    dr[:2] = dr[-2:] = 0.0  # the boundary rows do not depend on k (r0 may hold the targets)
+    T = solve(-dr / dk).reshape(-1, 4).T
     Wn = W + (k_new - k) * T
     return Wn if np.all(np.isfinite(Wn)) else W
 
@@ -897,7 +948,16 @@ def solve_engine(
     t_start, t_end = _targets(problem, D)
     nit_total, passes, hom_steps = 0, 0, 0
     W, status, detail, nit, rmax = _newton(
-        mesh, fn, W, P, t_start, t_end, tol=opts.tol, max_iter=opts.max_iter, chord=CHORD
+        mesh,
+        fn,
+        W,
+        P,
+        t_start,
+        t_end,
+        tol=opts.tol,
+        max_iter=opts.max_iter,
+        chord=CHORD,
+        keep=CHORD,
     )
     nit_total += nit
     retries = 0
@@ -950,6 +1010,9 @@ def solve_engine(
         )
         nit_total += nit
     converged = status == Status.SUCCESS
+    if converged and _LAST and _LAST[0][0] is mesh and _LAST[0][1] is W and KEEP_FACTORS:
+        _keep_factor(mesh, W, *_LAST[0][2:])
+    _LAST.clear()
     sol = _assemble(
         problem,
         mesh,
@@ -1161,7 +1224,16 @@ def _resolve(mesh, new_b, W, fn, P, t_start, t_end, opts, radau):
     new = _mesh(np.asarray(new_b, float), radau)
     W_new = mesh.evaluate(W, new.s)
     W_new, status, detail, nit, rmax = _newton(
-        new, fn, W_new, P, t_start, t_end, tol=opts.tol, max_iter=opts.max_iter, chord=CHORD
+        new,
+        fn,
+        W_new,
+        P,
+        t_start,
+        t_end,
+        tol=opts.tol,
+        max_iter=opts.max_iter,
+        chord=CHORD,
+        keep=CHORD,
     )
     return W_new, new, status, detail, nit, rmax
 
