@@ -85,6 +85,14 @@ N_PARAMS = 8
 #: law is continuous there with a kink, so a miss of delta costs O(delta^2) locally.
 PIN_TOL = 1e-8
 
+#: The split factor of :func:`_refine` in the mesh passes of a warm :func:`solve_engine`
+#: (1 for a cold one): 4^(1/(d+1)) at d = 5, pieces for a quarter of the tolerance.  Measured
+#: on the warm rows of benchmarks/bench_speed.py: density x1.3 2 mesh passes instead of 3 (the
+#: children of an interval 420x over the tolerance were 1.5x over); x0.7 still 3 (children of
+#: intervals 270-9300x over: 2.2-4.5x over before, 1.1-1.3x now); the rows 1-10x over split
+#: into 2 as before.
+WARM_SAFETY = 4.0 ** (1.0 / 6.0)
+
 #: Where :func:`_switches` looks for sign changes: ``"nodes"`` (the collocation nodes) or
 #: ``"fine"`` (2d + 2 points per interval on the polynomials, the earlier scan: 2.6 times the
 #: points plus the interpolation; the same switches on the report's bounded case).
@@ -696,10 +704,12 @@ def _pin(b: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, float]:
     return b, moved
 
 
-def _refine(b: np.ndarray, err: np.ndarray, tol: float, d: int) -> np.ndarray:
+def _refine(b: np.ndarray, err: np.ndarray, tol: float, d: int, safety: float = 1.0):
     """Split each interval whose defect estimate exceeds ``tol`` into enough equal parts (the
-    estimate scales like h^(d+1))."""
-    pieces = np.where(err > tol, np.clip(np.ceil((err / tol) ** (1.0 / (d + 1))), 2, 8), 1)
+    estimate scales like h^(d+1)), ``safety`` times more (at least 2, at most 8)."""
+    pieces = np.where(
+        err > tol, np.clip(np.ceil(safety * (err / tol) ** (1.0 / (d + 1))), 2, 8), 1
+    )
     m = pieces.astype(int)
     k = np.repeat(np.arange(b.size - 1), m)
     i = np.arange(1, m.sum() + 1) - np.repeat(np.cumsum(m) - m, m)  # 1..m in each interval
@@ -944,6 +954,10 @@ def solve_engine(
     radau = _radau(opts.degree)
     fn = point_function(problem)
     mesh, W, D, back = _start(problem, guess, opts, radau)
+    # a warm start's first mesh is the guess's, sized for the guess: where the neighbour's
+    # solution exceeds the defect tolerance by much (the climb-out front that moved with the
+    # density), h^(d+1) underestimates the split needed and a third pass followed
+    safety = WARM_SAFETY if isinstance(guess, Solution) and "engine" in guess.extra else 1.0
     P = parameters(problem, D)
     t_start, t_end = _targets(problem, D)
     nit_total, passes, hom_steps = 0, 0, 0
@@ -989,7 +1003,7 @@ def solve_engine(
         err = mesh.defects(W, fn, P)
         new_b, moved = mesh.b, 0.0
         if np.max(err) > opts.mesh_tol:
-            new_b = _refine(mesh.b, err, opts.mesh_tol, opts.degree)
+            new_b = _refine(mesh.b, err, opts.mesh_tol, opts.degree, safety)
         if fn.bounded:
             sigma = _switches(mesh, fn, W, P)
             new_b, moved = _pin(new_b, sigma)
