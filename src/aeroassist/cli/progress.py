@@ -119,7 +119,7 @@ class ProgressBar:
         """The callback of :func:`aeroassist.study.run_study`."""
         head = f"[{event.index + 1:>2}/{event.total}] {event.case}"
         if event.stage in ("done", "failed"):
-            self.done = event.index + 1
+            self.done += 1  # cases of parallel lanes finish out of order
             mark = "ok    " if event.stage == "done" else "FAILED"
             self._line(f"{mark} {head}: {event.state}  ({event.elapsed_s:.1f} s)")
             if self._live is not None:

@@ -30,6 +30,9 @@ DEFAULT_GROUPS = ("unbounded", "bounded", "heating")
 PLANE_ORBITS = ("report", "geo-leo")
 #: Worker processes that draw the study's figures while it solves.
 STUDY_FIGURE_WORKERS = 1
+#: Processes solving independent chains of cases at once (``--workers``; the default study has
+#: two chains: the unbounded series with the heating cases on it, and the bounded series).
+STUDY_SOLVE_WORKERS = 2
 
 
 def _float_list(text: str) -> list[float]:
@@ -76,6 +79,10 @@ def _study_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the direct method's initial trust box |C_L| <= X of the cases "
                              "without C_L bounds (default 3, at most 100); it grows where the "
                              "Hamiltonian's minimiser lies beyond it")
+    parser.add_argument("--workers", metavar="N", type=int, default=STUDY_SOLVE_WORKERS,
+                        help="processes solving independent chains of cases at once (default "
+                             f"{STUDY_SOLVE_WORKERS}: the unbounded and the bounded series; 1: "
+                             "everything in one process, in order; the results are the same)")
     parser.add_argument("--vector", choices=("svg", "pdf", "none"), default="svg",
                         help="vector copy of every figure besides the PNG (default svg)")
     parser.add_argument("--dpi", metavar="N", type=int, default=110,
@@ -105,6 +112,8 @@ def _study(args: argparse.Namespace, out: TextIO) -> int:
         bounds = (args.cl_bounds[0], args.cl_bounds[1])
     if not 1 <= args.dpi <= 600:
         raise UserError(f"--dpi {args.dpi}: must be in 1..600")
+    if not 1 <= args.workers <= 64:
+        raise UserError(f"--workers {args.workers}: must be in 1..64")
     trust = {}
     if args.cl_trust is not None:
         from ..solvers.direct import Direct
@@ -142,7 +151,7 @@ def _study(args: argparse.Namespace, out: TextIO) -> int:
                                       else args.vector)
             if cases:
                 result = run_study(cases, progress=progress.update,
-                                   on_case=renderer.submit_case)
+                                   on_case=renderer.submit_case, workers=args.workers)
             else:
                 result = _no_cases()
             if plane is not None:

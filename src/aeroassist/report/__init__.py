@@ -302,6 +302,16 @@ def render_figure(spec: FigureSpec, folder: Path, vector: str | None,
     return spec.stem, png, paths
 
 
+def _render_timed(spec: FigureSpec, folder: Path, vector: str | None,
+                  dpi: int) -> tuple[str, bytes, list[Path], float]:
+    """:func:`render_figure` and the CPU seconds it took (of the process that drew it)."""
+    import time
+
+    c0 = time.process_time()
+    stem, png, paths = render_figure(spec, folder, vector, dpi)
+    return stem, png, paths, time.process_time() - c0
+
+
 class FigureRenderer:
     """Draws a study's figures, in worker processes while the study is still solving.
 
@@ -325,12 +335,15 @@ class FigureRenderer:
             self._pool = ProcessPoolExecutor(max_workers=workers,
                                              mp_context=multiprocessing.get_context("spawn"))
         self._jobs: dict[str, tuple[FigureSpec, Any]] = {}
+        #: figures drawn and the CPU seconds they took (in whichever process drew them)
+        self.drawn = 0
+        self.cpu_s = 0.0
 
     def submit(self, spec: FigureSpec) -> None:
         """Queue a figure (once per stem), drawn in a worker process or when collected."""
         if spec.stem in self._jobs:
             return
-        fut = (self._pool.submit(render_figure, spec, self.folder, self.vector, self.dpi)
+        fut = (self._pool.submit(_render_timed, spec, self.folder, self.vector, self.dpi)
                if self._pool is not None else None)
         self._jobs[spec.stem] = (spec, fut)
 
@@ -350,9 +363,11 @@ class FigureRenderer:
                     on_figure(k, len(specs), spec.stem)
                 _, fut = self._jobs[spec.stem]
                 if fut is None:
-                    _, png, paths = render_figure(spec, self.folder, self.vector, self.dpi)
+                    _, png, paths, cpu = _render_timed(spec, self.folder, self.vector, self.dpi)
                 else:
-                    _, png, paths = fut.result()
+                    _, png, paths, cpu = fut.result()
+                self.drawn += 1
+                self.cpu_s += cpu
                 yield spec, png, paths
         finally:
             self.close()
@@ -494,6 +509,10 @@ def write_study(
         summary["problem"]["configuration"] = problem_to_mapping(first)
     except ValueError:
         pass
+    import time
+
+    timings = summary.setdefault("timings", {})
+    c0 = time.process_time()
     csvs: list[Path] = []
     for c, rec in zip(result.cases, summary["cases"]):
         rec["files"] = {"csv": [], "figures": []}
@@ -503,8 +522,11 @@ def write_study(
                 p = write_solution_csv(sol, csvdir / f"{c.name}_{which}.csv")
                 csvs.append(p)
                 rec["files"]["csv"].append(str(p.relative_to(folder)))
+    timings["csv_cpu_s"] = time.process_time() - c0
     images: dict[str, list[tuple[str, str, str]]] = {}
     figures: list[Path] = []
+    w0, c0 = time.perf_counter(), time.process_time()
+    cpu_before, drawn_before = renderer.cpu_s, renderer.drawn
     specs = figure_specs(result)
     by_name = {c["name"]: c for c in summary["cases"]}
     for spec, png, paths in renderer.collect(specs, on_figure):
@@ -514,6 +536,12 @@ def write_study(
         if spec.section.startswith("case-"):
             by_name[spec.section[5:]]["files"]["figures"] += [str(p.relative_to(folder))
                                                               for p in paths]
+    # the figures' own CPU (in the worker process, most of it while the study was solving),
+    # and the wait here for those not drawn yet plus the base64 of every PNG
+    timings["figures_cpu_s"] = renderer.cpu_s - cpu_before
+    timings["figures_drawn"] = renderer.drawn - drawn_before
+    timings["figures_collect_wall_s"] = time.perf_counter() - w0
+    timings["figures_collect_cpu_s"] = time.process_time() - c0
     if plane_change is not None:
         from .planechange import plane_change_figures
 
@@ -530,12 +558,16 @@ def write_study(
         "figures": [str(p.relative_to(folder)) for p in figures],
     }
     summary_text = json.dumps(jsonable(summary), indent=1, allow_nan=False) + "\n"
-    summary_path = folder / "summary.json"
-    summary_path.write_text(summary_text)
-    # the HTML from exactly what summary.json holds (parsed back: same floats, same Nones)
+    # the HTML from exactly what summary.json holds (parsed back: same floats, same Nones); the
+    # HTML shows no timing, so its own CPU time is added to summary.json afterwards
+    c0 = time.process_time()
     report_path = folder / "report.html"
     report_path.write_text(render_html(json.loads(summary_text), images,
                                        vector=renderer.vector), encoding="utf-8")
+    timings["html_cpu_s"] = time.process_time() - c0
+    summary_text = json.dumps(jsonable(summary), indent=1, allow_nan=False) + "\n"
+    summary_path = folder / "summary.json"
+    summary_path.write_text(summary_text)
     return StudyFiles(folder=folder, report=report_path, summary=summary_path,
                       csvs=tuple(csvs), figures=tuple(figures))
 

@@ -160,7 +160,8 @@ def _control_at(solution: Solution, sched, e: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class Attempt:
     """One try at solving a case: the method family (``"indirect"``, ``"direct"``,
-    ``"direct_time"``), the method, the starting point, and how it ended."""
+    ``"direct_time"``), the method, the starting point, and how it ended: ``time_s`` wall
+    clock, ``cpu_s`` the CPU time of the process that ran it (the two differ under load)."""
 
     family: str
     method: str
@@ -168,6 +169,7 @@ class Attempt:
     success: bool
     message: str
     time_s: float
+    cpu_s: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready fields."""
@@ -371,13 +373,18 @@ def _opt(x) -> float | None:
 
 @dataclass(frozen=True)
 class StudyResult:
-    """All cases of a study, in the order they ran, and the study's consistency checks."""
+    """All cases of a study, in the order they ran, and the study's consistency checks.
+
+    ``timings`` holds the study's wall and CPU seconds by phase (see :func:`run_study
+    <aeroassist.study.run_study>`); the writers add theirs (figures, CSV, HTML).
+    """
 
     cases: tuple[CaseResult, ...]
     total_time_s: float
     started: str
     direct_available: bool
     direct_time_available: bool
+    timings: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def __getitem__(self, name: str) -> CaseResult:
         for c in self.cases:

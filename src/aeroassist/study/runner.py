@@ -92,10 +92,13 @@ def _call(fn: Callable[[], Solution]) -> tuple[Solution | None, str]:
 
 
 class _Runner:
-    def __init__(self, cases: Sequence[StudyCase], progress) -> None:
+    def __init__(self, cases: Sequence[StudyCase], progress, *,
+                 elsewhere: frozenset[str] = frozenset(), started: float | None = None) -> None:
         self.cases = list(cases)
         self.progress = progress
-        self.started = time.perf_counter()
+        self.started = time.perf_counter() if started is None else started
+        #: cases solved in another lane (process): a start that needs one defers the case
+        self.elsewhere = elsewhere
         self.results: dict[str, CaseResult] = {}
         self.direct_ok, self.direct_why = direct_available()
         self.direct_time = _direct_time_solver()
@@ -147,19 +150,22 @@ class _Runner:
         time_domain: dict[str, TimeDomainCost] = {}
         timings = {fam: sum(a.time_s for a in run.attempts if a.family == fam)
                    for fam in ("indirect", "direct", "direct_time")}
+        timings |= {f"{fam}_cpu": sum(a.cpu_s for a in run.attempts if a.family == fam)
+                    for fam in ("indirect", "direct", "direct_time")}
         for label, sol in (("indirect", run.indirect), ("direct", run.direct)):
             if sol is None or not sol.success:
                 continue
             if time_domain:  # only the answering solution (the first successful one)
                 break
             self.tell(i, case, "time-domain", f"re-integrating the {label} C_L(e) in time")
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             try:
                 time_domain[label] = _flown(sol, label) or time_domain_cost(
                     sol, samples_per_s=case.options.time_domain_samples_per_s, of=label)
             except (RuntimeError, ValueError) as exc:
                 notes.append(f"time-domain re-integration of the {label} solution failed: {exc}")
             timings[f"time_domain_{label}"] = time.perf_counter() - t0
+            timings[f"time_domain_{label}_cpu"] = time.process_time() - c0
         primary = next((s for s in (run.indirect, run.direct) if s is not None and s.success),
                        None)
         budget = None
@@ -170,6 +176,7 @@ class _Runner:
             except ValueError as exc:
                 notes.append(f"impulse budget: {exc}")
         timings["total"] = time.perf_counter() - t_case
+        timings["total_cpu"] = time.process_time() - run.cpu_started
         res = CaseResult(case=case, problem=run.problem, indirect=run.indirect,
                          direct=run.direct, direct_time=run.direct_time_solution,
                          time_domain=time_domain, budget=budget, attempts=tuple(run.attempts),
@@ -218,6 +225,7 @@ class _CaseRun:
 
     def __init__(self, runner: _Runner, index: int, case: StudyCase) -> None:
         self.runner, self.index, self.case = runner, index, case
+        self.cpu_started = time.process_time()
         self.problem = case.problem
         self.notes: list[str] = []
         self.attempts: list[Attempt] = []
@@ -230,10 +238,11 @@ class _CaseRun:
         self.runner.tell(self.index, self.case, stage, state)
 
     def attempt(self, family: str, method: str, start: str, fn) -> Solution | None:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sol, msg = _call(fn)
         ok = sol is not None and sol.success
-        self.attempts.append(Attempt(family, method, start, ok, msg, time.perf_counter() - t0))
+        self.attempts.append(Attempt(family, method, start, ok, msg, time.perf_counter() - t0,
+                                     time.process_time() - c0))
         return sol
 
     @staticmethod
@@ -260,6 +269,8 @@ class _CaseRun:
                         return
             elif start == "continuation":
                 for ref in self.case.continue_from:
+                    if ref in self.runner.elsewhere:
+                        raise _Deferred(ref)
                     g = self.runner.solved(ref)
                     if g is None:
                         continue
@@ -358,11 +369,91 @@ class _CaseRun:
             lambda: _run_direct_time(fn, self.problem, g if self.ok(g) else None))
 
 
+class _Deferred(Exception):
+    """A case reached a start that needs a case of another lane (a fallback start: the
+    homotopy from the unbounded case of the same weight); its lane stops there and the main
+    process solves it, and the rest of that lane, once every lane is done."""
+
+
+def study_lanes(cases: Sequence[StudyCase], workers: int) -> list[list[int]]:
+    """The cases split into at most ``workers`` lanes that can be solved in parallel.
+
+    Cases linked by a warm start or a heating reference (what every case's first tries use)
+    share a lane; the homotopy starts (``continue_from``, a fallback tried only after the warm
+    and direct starts failed) may cross lanes: a case that gets there is deferred (solved in the
+    main process after every lane, with all results), so the outcome is that of the sequential
+    study.  Lanes are balanced by their number of cases, the lane of the first case first;
+    within a lane, cases keep the study's order.
+    """
+    parent = list(range(len(cases)))
+    index = {c.name: i for i, c in enumerate(cases)}
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i, c in enumerate(cases):
+        hard = (*c.warm_from, *((c.qdot_fraction[0],) if c.qdot_fraction else ()))
+        for ref in hard:
+            a, b = root(i), root(index[ref])
+            parent[max(a, b)] = min(a, b)
+    chains: dict[int, list[int]] = {}
+    for i in range(len(cases)):
+        chains.setdefault(root(i), []).append(i)
+    n = max(1, min(int(workers), len(chains)))
+    lanes: list[list[int]] = [[] for _ in range(n)]
+    for chain in sorted(chains.values(), key=lambda ch: (-len(ch), ch[0])):
+        min(lanes, key=len).extend(chain)
+    lanes = [sorted(lane) for lane in lanes if lane]
+    lanes.sort(key=lambda lane: lane[0])
+    return lanes
+
+
+def _dumps(obj) -> bytes:
+    """Pickle a case result (its compiled CasADi functions included)."""
+    import pickle
+
+    import casadi as ca
+
+    with ca.global_pickle_context():
+        return pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def _loads(blob: bytes):
+    import pickle
+
+    import casadi as ca
+
+    with ca.global_unpickle_context():
+        return pickle.loads(blob)
+
+
+def _lane_main(blob: bytes, lane: list[int], queue, started_epoch: float) -> None:
+    """A worker process: solve the cases ``lane`` of the pickled case list in order and send
+    each result (and the progress events) to ``queue``; stop at a deferred case."""
+    cases = _loads(blob)
+    names = {cases[i].name for i in lane}
+    started = time.perf_counter() - (time.time() - started_epoch)
+    runner = _Runner(cases, lambda ev: queue.put(("progress", ev)), started=started,
+                     elsewhere=frozenset(c.name for c in cases if c.name not in names))
+    for i in lane:
+        try:
+            res = runner.run_case(i, cases[i])
+        except _Deferred:
+            break
+        runner.results[cases[i].name] = res
+        queue.put(("case", i, _dumps(res)))
+    queue.put(("done", time.process_time()))
+
+
 def run_study(
     cases: Sequence[StudyCase],
     *,
     progress: Callable[[StudyProgress], None] | None = None,
     on_case: Callable[[CaseResult], None] | None = None,
+    workers: int = 1,
 ) -> StudyResult:
     """Solve every case (indirect, cross-checked by direct; see the module notes).
 
@@ -376,11 +467,20 @@ def run_study(
     on_case : callable, optional
         Called with each :class:`CaseResult` as soon as the case is done (e.g. to start drawing
         its figures while the next case is solved).
+    workers : int
+        Processes solving independent chains of cases at once (:func:`study_lanes`: the
+        default study has two, the unbounded series with the heating-limited and the unbounded
+        min-peak cases, and the bounded series with its min-peak case); 1 solves everything
+        here, in order.  Every case is solved the same way and from the same starts either way
+        (the results are those of the sequential study); with more than one lane, cases reach
+        ``on_case`` and ``progress`` in the order they finish.
 
     Returns
     -------
     StudyResult
-        Every case, failed ones included (with their messages).
+        Every case, failed ones included (with their messages); ``timings`` has the wall time
+        and the CPU seconds of the solves, per lane (``lane_cpu_s``: this process first) and in
+        total (``solve_cpu_s``).
     """
     import datetime as _dt
 
@@ -397,16 +497,98 @@ def run_study(
         names.append(c.name)
     if not names:
         raise ValueError("cases: the study has no case")
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ValueError(f"workers = {workers!r}: must be an integer >= 1")
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-    runner = _Runner(cases, progress)
-    for i, case in enumerate(cases):
-        runner.results[case.name] = runner.run_case(i, case)
+    cpu0 = time.process_time()
+    lanes = study_lanes(cases, workers)
+    mine = lanes[0]
+    runner = _Runner(cases, progress, elsewhere=frozenset(
+        cases[i].name for lane in lanes[1:] for i in lane))
+    pending: list[int] = []  # cases this process solves after the lanes (deferred ones)
+    lane_cpu: list[float] = []
+    procs, queue = [], None
+    if len(lanes) > 1:
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        queue = ctx.Queue()
+        blob = _dumps(list(cases))
+        epoch = time.time() - (time.perf_counter() - runner.started)
+        procs = [ctx.Process(target=_lane_main, args=(blob, lane, queue, epoch), daemon=True)
+                 for lane in lanes[1:]]
+        for p in procs:
+            p.start()
+    running = len(procs)
+
+    def take(block: bool) -> None:
+        """Handle the workers' messages (wait for one if ``block``)."""
+        nonlocal running
+        import queue as _queue
+
+        while running:
+            try:
+                msg = queue.get(timeout=1.0) if block else queue.get_nowait()
+            except _queue.Empty:
+                if block and not any(p.is_alive() for p in procs):
+                    running = 0  # a worker died: its unsolved cases are solved here
+                if not block:
+                    return
+                continue
+            if msg[0] == "progress":
+                if progress is not None:
+                    progress(msg[1])
+            elif msg[0] == "case":
+                res = _loads(msg[2])
+                runner.results[cases[msg[1]].name] = res
+                if on_case is not None:
+                    on_case(res)
+            else:
+                running -= 1
+                lane_cpu.append(float(msg[1]))
+            if block:
+                return
+
+    if procs and progress is not None:
+        own = progress
+
+        def forward(ev: StudyProgress) -> None:
+            own(ev)
+            take(block=False)
+
+        runner.progress = forward
+    for k, i in enumerate(mine):
+        try:
+            runner.results[cases[i].name] = runner.run_case(i, cases[i])
+        except _Deferred:
+            pending = mine[k:]
+            break
         if on_case is not None:
-            on_case(runner.results[case.name])
+            on_case(runner.results[cases[i].name])
+        if procs:
+            take(block=False)
+    own_cpu = time.process_time() - cpu0
+    while running:
+        take(block=True)
+    for p in procs:
+        p.join(timeout=10.0)
+    runner.progress = progress
+    runner.elsewhere = frozenset()
+    c1 = time.process_time()
+    for i in sorted(set(pending) | {i for i in range(len(cases))
+                                    if cases[i].name not in runner.results}):
+        runner.results[cases[i].name] = runner.run_case(i, cases[i])
+        if on_case is not None:
+            on_case(runner.results[cases[i].name])
+    own_cpu += time.process_time() - c1
+    wall = time.perf_counter() - runner.started
     return StudyResult(
         cases=tuple(runner.results[n] for n in names),
-        total_time_s=time.perf_counter() - runner.started,
+        total_time_s=wall,
         started=started,
         direct_available=runner.direct_ok,
         direct_time_available=runner.direct_time is not None,
+        timings={"solve_wall_s": wall, "solve_cpu_s": own_cpu + sum(lane_cpu),
+                 "lanes": [[cases[i].name for i in lane] for lane in lanes],
+                 "lane_cpu_s": [own_cpu, *lane_cpu]},
     )

@@ -78,6 +78,7 @@ def study_summary(result: StudyResult) -> dict[str, Any]:
         "aeroassist_version": __version__,
         "started": result.started,
         "total_time_s": result.total_time_s,
+        "timings": dict(result.timings),
         "success": result.success,
         "direct_available": result.direct_available,
         "direct_time_available": result.direct_time_available,
