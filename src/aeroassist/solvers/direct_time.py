@@ -118,7 +118,8 @@ def solve_direct_time(problem, initial_guess: Solution | None = None, *, throw: 
         Its C_L bounds apply (the path limits are not imposed in this check).
     initial_guess : Solution, optional
         A solution of the energy-domain problem (any method) with a time history ``t``; by default
-        :func:`~aeroassist.solvers.direct.solve_direct` provides it.
+        :func:`~aeroassist.solvers.direct.solve_direct` provides it.  A solution of this
+        transcription (e.g. of a neighbouring weight) also starts it on its final mesh.
     throw : bool
         Raise :class:`~aeroassist.solvers.result.SolveError` unless successful.
     **options :
@@ -359,8 +360,13 @@ class _TimeSolve:
             self.cl_bounds = (-self.box if math.isinf(lo) else lo,
                               self.box if math.isinf(hi) else hi)
         T0 = float(guess.trajectory["t"][-1] - guess.trajectory["t"][0])
-        nlp = _TimeNLP(self.problem, np.linspace(0.0, 1.0, o.mesh + 1), o.degree, _HODOGRAPH,
-                       self.cl_bounds, T0)
+        mesh0 = np.linspace(0.0, 1.0, o.mesh + 1)
+        # from a solution of this transcription: its final mesh (a neighbouring weight's
+        # refined mesh needs no refinement again: 1-2 NLPs instead of 4-6 in the study)
+        m = guess.extra.get("mesh") if guess.method == "direct-time" else None
+        if isinstance(m, dict) and m.get("degree") == o.degree and m.get("tau") is not None:
+            mesh0 = np.asarray(m["tau"], dtype=float)
+        nlp = _TimeNLP(self.problem, mesh0, o.degree, _HODOGRAPH, self.cl_bounds, T0)
         w0, _ = self._start(guess, nlp)
         J_ref = max(abs(float(guess.cost)), 1e-6) if math.isfinite(guess.cost) else 1.0
         res = self._solve(nlp, w0, J_ref, "cold")

@@ -361,6 +361,19 @@ class _CaseRun:
             self.notes.append("direct time-domain transcription: not applicable (it imposes no "
                               "path limits and minimises the cost (30) only)")
             return
+        # from the neighbouring weight's time-domain solution (its refined mesh: ~2 NLPs
+        # instead of ~5); the first of a series from the energy-domain solution
+        for ref in self.case.warm_from:
+            r = self.runner.results.get(ref)
+            if r is not None and self.ok(r.direct_time):
+                g = r.direct_time
+                self.tell("direct-time", f"direct collocation in the time domain, from {ref}")
+                self.direct_time_solution = self.attempt(
+                    "direct_time", "direct (time domain)",
+                    f"from the time-domain solution of {ref}",
+                    lambda g=g: _run_direct_time(fn, self.problem, g))
+                if self.ok(self.direct_time_solution):
+                    return
         g = self.indirect if self.ok(self.indirect) else self.direct
         self.tell("direct-time", "direct collocation in the time domain")
         self.direct_time_solution = self.attempt(
