@@ -117,8 +117,37 @@ def _limits(sol: Solution) -> dict[str, list[tuple[float, str]]]:
     return out
 
 
+def _emptied(fig: Figure, key: tuple) -> np.ndarray | None:
+    """The axes of ``fig``, an earlier :func:`trajectory_figure` of the same layout ``key``,
+    with every artist drawn into them removed and their scaling reset (None if ``fig`` has
+    another layout).  Re-using a figure keeps its axes and their tick objects, whose creation
+    is ~40 % of drawing a new one."""
+    from matplotlib.ticker import AutoLocator, ScalarFormatter
+
+    if getattr(fig, "_aeroassist_layout", None) != key:
+        return None
+    axes = fig._aeroassist_axes
+    for ax in axes:
+        for art in [*ax.lines, *ax.texts, *ax.collections, *ax.patches]:
+            art.remove()
+        if ax.get_legend() is not None:
+            ax.get_legend().remove()
+        ax.relim()
+        ax.set_autoscale_on(True)
+        ax.margins(x=matplotlib.rcParams["axes.xmargin"], y=matplotlib.rcParams["axes.ymargin"])
+        if not isinstance(ax.yaxis.get_major_locator(), AutoLocator):  # set_yticks([]) before
+            ax.yaxis.set_major_locator(AutoLocator())
+            ax.yaxis.set_major_formatter(ScalarFormatter())
+    for leg in list(fig.legends):
+        leg.remove()
+    if fig._suptitle is not None:
+        fig._suptitle.remove()
+        fig._suptitle = None
+    return axes
+
+
 def trajectory_figure(curves: Sequence[Curve], *, x: str = "t", title: str = "",
-                      panels: Sequence[Panel] = PANELS) -> Figure:
+                      panels: Sequence[Panel] = PANELS, figure: Figure | None = None) -> Figure:
     """V, γ, altitude, Q̇, C_L, load factor and the co-states against time or energy.
 
     Parameters
@@ -130,6 +159,12 @@ def trajectory_figure(curves: Sequence[Curve], *, x: str = "t", title: str = "",
         Against time (s) or against the energy e = −E/m (km²/s²).
     title : str
     panels : sequence of Panel
+    figure : matplotlib.figure.Figure, optional
+        A figure returned by this function before, to draw into instead of a new one when it
+        has the same layout (the same ``x``, panels and legend rows): its curves, limits,
+        legend and title are replaced, its axes and tick objects kept (a third less drawing
+        time; the picture is the same as a new figure's).  A figure of another layout is left
+        alone and a new one returned.
 
     Returns
     -------
@@ -147,11 +182,17 @@ def trajectory_figure(curves: Sequence[Curve], *, x: str = "t", title: str = "",
     # A fixed layout (inches chosen for these labels) instead of constrained layout, which
     # costs a third of the drawing time; panels share the time/energy axis within a column.
     height = 2.6 * nrow + 0.55 + 0.62 + 0.2 * legend_rows
-    fig = Figure(figsize=(width, height))
-    gs = fig.add_gridspec(nrow, ncol, left=0.72 / width, right=1.0 - 0.12 / width,
-                          bottom=(0.62 + 0.2 * legend_rows) / height, top=1.0 - 0.5 / height,
-                          wspace=0.36, hspace=0.1)
-    axes = np.asarray(gs.subplots(sharex=True, squeeze=False)).ravel()
+    key = (x, tuple(panels), legend_rows)
+    axes = None if figure is None else _emptied(figure, key)
+    if axes is not None:
+        fig = figure
+    else:
+        fig = Figure(figsize=(width, height))
+        gs = fig.add_gridspec(nrow, ncol, left=0.72 / width, right=1.0 - 0.12 / width,
+                              bottom=(0.62 + 0.2 * legend_rows) / height,
+                              top=1.0 - 0.5 / height, wspace=0.36, hspace=0.1)
+        axes = np.asarray(gs.subplots(sharex=True, squeeze=False)).ravel()
+        fig._aeroassist_layout, fig._aeroassist_axes = key, axes
     drawn: dict[str, list[tuple[float, str, str]]] = {}
     for c in curves:
         tr = c.solution.trajectory

@@ -189,11 +189,19 @@ class FigureSpec:
     x: str = "t"
 
     def draw(self):
-        """Draw the figure (a matplotlib Figure)."""
+        """Draw the figure (a matplotlib Figure; a trajectory figure re-uses this process's
+        previous one of the same layout, see :func:`aeroassist.plots.trajectory_figure`)."""
         curves = [c.curve() for c in self.curves]
         if self.kind == "altitude_speed":
             return plots.altitude_speed_figure(curves, title=self.title)
-        return plots.trajectory_figure(curves, x=self.x, title=self.title)
+        fig = plots.trajectory_figure(curves, x=self.x, title=self.title,
+                                      figure=_LAST_FIGURE.get(self.x))
+        _LAST_FIGURE[self.x] = fig
+        return fig
+
+
+#: The last trajectory figure drawn in this process, per x axis (re-used by the next one).
+_LAST_FIGURE: dict[str, Any] = {}
 
 
 def _light(sol):
