@@ -28,8 +28,9 @@ STUDY_GROUPS = ("unbounded", "bounded", "heating", "plane-change")
 #: The groups run when ``--groups`` is not given (the plane change is asked for by name).
 DEFAULT_GROUPS = ("unbounded", "bounded", "heating")
 PLANE_ORBITS = ("report", "geo-leo")
-#: Worker processes that draw the study's figures while it solves.
-STUDY_FIGURE_WORKERS = 1
+#: Worker processes that draw the study's figures while it solves (two: the figures of the
+#: last cases and the last overlays are drawn at once after the solves, on both cores).
+STUDY_FIGURE_WORKERS = 2
 #: Processes solving independent chains of cases at once (``--workers``; the default study has
 #: two chains: the unbounded series with the heating cases on it, and the bounded series).
 STUDY_SOLVE_WORKERS = 2
@@ -150,6 +151,7 @@ def _study(args: argparse.Namespace, out: TextIO) -> int:
                                       vector_format=None if args.vector == "none"
                                       else args.vector)
             if cases:
+                renderer.expect(cases)
                 result = run_study(cases, progress=progress.update,
                                    on_case=renderer.submit_case, workers=args.workers)
             else:

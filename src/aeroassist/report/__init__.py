@@ -272,6 +272,32 @@ def group_figure_specs(result: StudyResult) -> list[FigureSpec]:
     return specs
 
 
+def _signature(spec: FigureSpec) -> tuple:
+    """What a figure shows, to tell whether two specs of one stem draw the same picture (each
+    curve's label, style, J and number of samples)."""
+    return (spec.stem, spec.caption, spec.section, spec.kind, spec.title, spec.x,
+            tuple((c.label, c.color, c.linestyle, c.costates, c.solution.cost,
+                   len(c.solution.trajectory["t"])) for c in spec.curves))
+
+
+def _ready_overlays(expected, received: dict[str, CaseResult]) -> list[FigureSpec]:
+    """The overlays of the groups whose cases (and the cases they reference) are all solved,
+    drawn from exactly the cases the whole study's overlay of that group shows."""
+    out: list[FigureSpec] = []
+    groups: dict[str, list] = {}
+    for c in expected:
+        groups.setdefault(c.group, []).append(c)
+    for gname, members in groups.items():
+        need = {c.name for c in members} | {r for c in members for r in c.references}
+        if not need <= set(received):
+            continue
+        part = StudyResult(cases=tuple(received[c.name] for c in expected if c.name in need),
+                           total_time_s=0.0, started="", direct_available=True,
+                           direct_time_available=True)
+        out += [s for s in group_figure_specs(part) if s.section == f"group-{gname}"]
+    return out
+
+
 def figure_specs(result: StudyResult) -> list[FigureSpec]:
     """Every figure of a study: the overlays per group, then the figures of each case."""
     return group_figure_specs(result) + [s for c in result.cases for s in case_figure_specs(c)]
@@ -355,15 +381,32 @@ class FigureRenderer:
                if self._pool is not None else None)
         self._jobs[spec.stem] = (spec, fut)
 
+    def expect(self, cases) -> None:
+        """The study's cases (StudyCase), so that :meth:`submit_case` can queue each group's
+        overlays as soon as that group's cases are solved (not all at the end)."""
+        self._expected = list(cases)
+        self._received: dict[str, CaseResult] = {}
+
     def submit_case(self, case: CaseResult) -> None:
-        """Queue the figures of a solved case."""
+        """Queue the figures of a solved case (and the overlays of a group it completes)."""
         for spec in case_figure_specs(case):
+            self.submit(spec)
+        expected = getattr(self, "_expected", None)
+        if not expected:
+            return
+        self._received[case.name] = case
+        for spec in _ready_overlays(expected, self._received):
             self.submit(spec)
 
     def collect(self, specs: Sequence[FigureSpec],
                 on_figure: Callable[[int, int, str], None] | None = None):
-        """Yield ``(spec, png, paths)`` for ``specs`` in order, drawing what is not queued."""
+        """Yield ``(spec, png, paths)`` for ``specs`` in order, drawing what is not queued (or
+        what was queued early with other content: an overlay is redrawn unless its queued spec
+        shows the same curves)."""
         for spec in specs:
+            queued = self._jobs.get(spec.stem)
+            if queued is not None and _signature(queued[0]) != _signature(spec):
+                del self._jobs[spec.stem]
             self.submit(spec)
         try:
             for k, spec in enumerate(specs):
