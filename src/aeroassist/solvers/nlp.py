@@ -33,19 +33,9 @@ class BlockNLP:
         nc = phi.size1_out(0)
         npar = phi.size1_in(2)
         self.N, self.nz, self.nc, self.nw = N, nz, nc, nw
-        z = ca.SX.sym("z", nz)
-        a = ca.SX.sym("a", phi.size1_in(1))
-        p = ca.SX.sym("p", npar)
-        lam = ca.SX.sym("lam", nc)
-        sig = ca.SX.sym("sig")
-        c, q = phi(z, a, p)
-        hess = ca.hessian(sig * q + ca.dot(lam, c), z)[0]
         iu, ju = np.triu_indices(nz)
-        hu = ca.vertcat(*[hess[i, j] for i, j in zip(iu, ju)])
-        m_cq = ca.Function("blk", [z, a, p], [c, q]).map(N)
-        m_gq = ca.Function("blk_grad", [z, a, p], [q, ca.gradient(q, z)]).map(N)
-        m_jc = ca.Function("blk_jac", [z, a, p], [c, ca.vec(ca.densify(ca.jacobian(c, z)))]).map(N)
-        m_h = ca.Function("blk_hess", [z, a, p, sig, lam], [hu]).map(N)
+        blk, blk_grad, blk_jac, blk_hess = _interval_functions(phi)
+        m_cq, m_gq, m_jc, m_h = blk.map(N), blk_grad.map(N), blk_jac.map(N), blk_hess.map(N)
         A = ca.DM(0, nw) if A is None else ca.DM(A)
         self.ng = N * nc + A.size1()
         W = ca.MX.sym("x", nw)
@@ -93,12 +83,55 @@ class BlockNLP:
                                 ["x", "p"], ["g", "jac_g_x"])
         self._hess = ca.Function("nlp_hess_l", [W, P, LF, LG], [hessian],
                                  ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        BlockNLP.assembled += 1
+
+    #: NLPs assembled, and interval derivatives built symbolically (the rest re-used), in
+    #: this process: work counters for tests
+    assembled = 0
+    derived = 0
 
     def solver(self, ipopt: dict) -> ca.Function:
         """An IPOPT solver of this NLP with the assembled derivatives (``ipopt``: its options)."""
         nlp = {"x": self.W, "p": self.P, "f": self.f, "g": self.g}
         return ipopt_solver("direct", nlp, ipopt, grad_f=self._grad, jac_g=self._jac,
                             hess_lag=self._hess)
+
+
+#: The interval functions' derivatives by the interval function's serialisation (a refined
+#: mesh, or a re-solve, has the same interval function: only the map over the mesh changes).
+_INTERVAL_CACHE: dict[str, tuple[ca.Function, ...]] = {}
+
+
+def _interval_functions(phi: ca.Function) -> tuple[ca.Function, ...]:
+    """``(c, q)``, ``(q, dq/dz)``, ``(c, vec dc/dz)`` and the upper triangle of the Lagrangian
+    Hessian of one interval, as SX functions (built once per interval function; the same
+    expressions as a fresh build, so the same numbers)."""
+    import hashlib
+
+    key = hashlib.sha1(phi.serialize().encode()).hexdigest()
+    hit = _INTERVAL_CACHE.get(key)
+    if hit is not None:
+        return hit
+    nz, nc, npar = phi.size1_in(0), phi.size1_out(0), phi.size1_in(2)
+    z = ca.SX.sym("z", nz)
+    a = ca.SX.sym("a", phi.size1_in(1))
+    p = ca.SX.sym("p", npar)
+    lam = ca.SX.sym("lam", nc)
+    sig = ca.SX.sym("sig")
+    c, q = phi(z, a, p)
+    hess = ca.hessian(sig * q + ca.dot(lam, c), z)[0]
+    iu, ju = np.triu_indices(nz)
+    # the upper triangle row by row, one indexing of the dense Hessian (column-major)
+    hu = ca.vec(ca.densify(hess))[(ju * nz + iu).tolist()]
+    out = (ca.Function("blk", [z, a, p], [c, q]),
+           ca.Function("blk_grad", [z, a, p], [q, ca.gradient(q, z)]),
+           ca.Function("blk_jac", [z, a, p], [c, ca.vec(ca.densify(ca.jacobian(c, z)))]),
+           ca.Function("blk_hess", [z, a, p, sig, lam], [hu]))
+    if len(_INTERVAL_CACHE) >= 64:
+        _INTERVAL_CACHE.pop(next(iter(_INTERVAL_CACHE)))
+    _INTERVAL_CACHE[key] = out
+    BlockNLP.derived += 1
+    return out
 
 
 def ipopt_solver(name: str, nlp: dict, ipopt: dict, **options) -> ca.Function:
