@@ -73,10 +73,19 @@ def reduced(tmp_path_factory):
     stdout = io.StringIO()
     import contextlib
 
+    from aeroassist.solvers.nlp import BlockNLP
+
+    before = (BlockNLP.assembled, BlockNLP.derived)
     with contextlib.redirect_stdout(stdout):
         status = main(["study", "--groups", "unbounded", "--c2", "1", "--coarse",
                        "--out", str(out)])
+    _NLP_WORK["assembled"] = BlockNLP.assembled - before[0]
+    _NLP_WORK["derived"] = BlockNLP.derived - before[1]
     return status, out, stdout.getvalue()
+
+
+#: The block NLPs the reduced study assembled and the interval derivatives it built.
+_NLP_WORK: dict[str, int] = {}
 
 
 def test_reduced_study_succeeds_and_says_so(reduced):
@@ -383,3 +392,59 @@ def test_study_cl_trust_reaches_the_direct_method(monkeypatch, tmp_path):
     assert seen and all(v == 4.5 for v in seen)
     with pytest.raises(ValueError, match="cl_trust"):
         SolveOptions(cl_trust=101.0)
+
+
+# -- the study's work: NLPs, figures, lanes ---------------------------------------------------
+def test_reduced_study_work_counters(reduced):
+    """Work, not time: the figures are each drawn once (3 of the case and 3 overlays, a PNG and
+    an SVG each), and the direct solves re-use the interval derivatives across their meshes."""
+    status, out, _ = reduced
+    assert status == 0
+    t = json.loads((out / "summary.json").read_text())["timings"]
+    assert t["figures_drawn"] == 6
+    assert len(list((out / "figures").glob("*.png"))) == 6
+    assert len(list((out / "figures").glob("*.svg"))) == 6
+    for k in ("solve_cpu_s", "figures_cpu_s", "csv_cpu_s", "html_cpu_s"):
+        assert t[k] >= 0.0
+    # Regression values (this fixture's coarse one-case study, counted by BlockNLP.assembled /
+    # derived when the re-use came in): 9 NLPs of the direct and the time-domain
+    # transcriptions, whose 4 interval functions (hodograph and lift form of each) are derived
+    # symbolically once each; before, every NLP derived its own (9).
+    assert _NLP_WORK == {"assembled": 9, "derived": 4}
+
+
+def test_study_lanes_are_the_two_chains_of_the_default_study():
+    from aeroassist.study.runner import study_lanes
+
+    cases = default_cases()
+    names = [[cases[i].name for i in lane] for lane in study_lanes(cases, 2)]
+    assert names == [
+        ["unbounded-c2-2.0", "unbounded-c2-1.0", "unbounded-c2-0.6", "unbounded-c2-0.0",
+         "heating-limited-c2-1.0", "min-peak-qdot-unbounded"],
+        ["bounded-c2-2.0", "bounded-c2-1.0", "bounded-c2-0.6", "bounded-c2-0.0",
+         "min-peak-qdot-bounded"],
+    ]
+    assert study_lanes(cases, 1) == [list(range(len(cases)))]
+    assert len(study_lanes(cases, 8)) == 2  # no more lanes than independent chains
+    with pytest.raises(ValueError, match="workers"):
+        run_study(cases, workers=0)
+
+
+def test_a_case_needing_another_lane_is_deferred_and_solved_as_in_order(tmp_path):
+    """A homotopy start from a case of another lane: the worker stops there, the main process
+    solves the case after the lanes, from the same start, to the same J as in order."""
+    p = TransferProblem.report_case()
+    opts = SolveOptions.coarse(direct=False)
+    cases = [StudyCase("a", "c2bar = 1", p, options=opts),
+             StudyCase("b", "c2bar = 0.6 by homotopy", p.with_weights(c2bar=0.6),
+                       options=dataclasses.replace(opts, indirect_starts=("continuation",)),
+                       continue_from=("a",))]
+    seq = run_study(cases)
+    par = run_study(cases, workers=2)
+    assert par.timings["lanes"] == [["a"], ["b"]]
+    for name in ("a", "b"):
+        assert par[name].success and seq[name].success
+        assert par[name].indirect.cost == seq[name].indirect.cost
+        assert ([(x.family, x.start) for x in par[name].attempts]
+                == [(x.family, x.start) for x in seq[name].attempts])
+    assert par["b"].attempts[0].start == "homotopy from a"
