@@ -34,8 +34,9 @@ class BlockNLP:
         npar = phi.size1_in(2)
         self.N, self.nz, self.nc, self.nw = N, nz, nc, nw
         iu, ju = np.triu_indices(nz)
-        blk, blk_grad, blk_jac, blk_hess = _interval_functions(phi)
-        m_cq, m_gq, m_jc, m_h = blk.map(N), blk_grad.map(N), blk_jac.map(N), blk_hess.map(N)
+        blk_c, blk_q, blk_grad, blk_jac, blk_hess = _interval_functions(phi)
+        m_c, m_q = blk_c.map(N), blk_q.map(N)
+        m_gq, m_jc, m_h = blk_grad.map(N), blk_jac.map(N), blk_hess.map(N)
         A = ca.DM(0, nw) if A is None else ca.DM(A)
         self.ng = N * nc + A.size1()
         W = ca.MX.sym("x", nw)
@@ -44,7 +45,9 @@ class BlockNLP:
         LG = ca.MX.sym("lam_g", self.ng)
         Z = ca.reshape(W[idx.ravel().tolist()], nz, N)
         D = ca.DM(np.asarray(data, dtype=float).reshape(-1, N))
-        C, Q = m_cq(Z, D, P)
+        # the constraints and the cost from separate functions: IPOPT evaluates f and g
+        # separately, and each then computes only its own half of the interval
+        C, Q = m_c(Z, D, P), m_q(Z, D, P)
         f = ca.sum2(Q)
         g = ca.vertcat(ca.vec(C), ca.mtimes(A, W))
         # gradient: scatter-add of the block gradients
@@ -103,7 +106,7 @@ _INTERVAL_CACHE: dict[str, tuple[ca.Function, ...]] = {}
 
 
 def _interval_functions(phi: ca.Function) -> tuple[ca.Function, ...]:
-    """``(c, q)``, ``(q, dq/dz)``, ``(c, vec dc/dz)`` and the upper triangle of the Lagrangian
+    """``c``, ``q``, ``(q, dq/dz)``, ``(c, vec dc/dz)`` and the upper triangle of the Lagrangian
     Hessian of one interval, as SX functions (built once per interval function; the same
     expressions as a fresh build, so the same numbers)."""
     import hashlib
@@ -123,7 +126,7 @@ def _interval_functions(phi: ca.Function) -> tuple[ca.Function, ...]:
     iu, ju = np.triu_indices(nz)
     # the upper triangle row by row, one indexing of the dense Hessian (column-major)
     hu = ca.vec(ca.densify(hess))[(ju * nz + iu).tolist()]
-    out = (ca.Function("blk", [z, a, p], [c, q]),
+    out = (ca.Function("blk_c", [z, a, p], [c]), ca.Function("blk_q", [z, a, p], [q]),
            ca.Function("blk_grad", [z, a, p], [q, ca.gradient(q, z)]),
            ca.Function("blk_jac", [z, a, p], [c, ca.vec(ca.densify(ca.jacobian(c, z)))]),
            ca.Function("blk_hess", [z, a, p, sig, lam], [hu]))
