@@ -401,7 +401,7 @@ def test_reduced_study_work_counters(reduced):
     status, out, _ = reduced
     assert status == 0
     t = json.loads((out / "summary.json").read_text())["timings"]
-    assert t["figures_drawn"] == 6
+    assert t["figures_drawn"] == 6 and t["figures_redrawn"] == 0
     assert len(list((out / "figures").glob("*.png"))) == 6
     assert len(list((out / "figures").glob("*.svg"))) == 6
     for k in ("solve_cpu_s", "figures_cpu_s", "csv_cpu_s", "html_cpu_s"):

@@ -373,6 +373,8 @@ class FigureRenderer:
         #: figures drawn and the CPU seconds they took (in whichever process drew them)
         self.drawn = 0
         self.cpu_s = 0.0
+        #: figures queued early whose final version showed other curves (drawn twice)
+        self.redrawn = 0
 
     def submit(self, spec: FigureSpec) -> None:
         """Queue a figure (once per stem), drawn in a worker process or when collected."""
@@ -408,6 +410,7 @@ class FigureRenderer:
             queued = self._jobs.get(spec.stem)
             if queued is not None and _signature(queued[0]) != _signature(spec):
                 del self._jobs[spec.stem]
+                self.redrawn += 1
             self.submit(spec)
         try:
             for k, spec in enumerate(specs):
@@ -592,6 +595,7 @@ def write_study(
     # and the wait here for those not drawn yet plus the base64 of every PNG
     timings["figures_cpu_s"] = renderer.cpu_s - cpu_before
     timings["figures_drawn"] = renderer.drawn - drawn_before
+    timings["figures_redrawn"] = renderer.redrawn
     timings["figures_collect_wall_s"] = time.perf_counter() - w0
     timings["figures_collect_cpu_s"] = time.process_time() - c0
     if plane_change is not None:
