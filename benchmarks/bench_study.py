@@ -33,7 +33,7 @@ def main() -> int:
     ap.add_argument(
         "--warm",
         action="store_true",
-        help="use (and keep) the compile cache in ./.cache-bench-study instead of a fresh one",
+        help="use (and keep) the compile cache in ./.cache-aeroassist-bench instead of a fresh one",
     )
     ap.add_argument("rest", nargs="*", help="further arguments of `aeroassist study` (after --)")
     args = ap.parse_args()
@@ -41,7 +41,7 @@ def main() -> int:
     out = Path(args.out or Path(tmp.name) / "study")
     env = dict(os.environ)
     env["AEROASSIST_CACHE"] = (
-        str(Path(".cache-bench-study").resolve()) if args.warm else str(Path(tmp.name) / "cache")
+        str(Path(".cache-aeroassist-bench").resolve()) if args.warm else str(Path(tmp.name) / "cache")
     )
     cmd = [sys.executable, "-m", "aeroassist", "study", "--out", str(out), "--quiet", *args.rest]
     load0 = os.getloadavg()
