@@ -41,7 +41,9 @@ def main() -> int:
     out = Path(args.out or Path(tmp.name) / "study")
     env = dict(os.environ)
     env["AEROASSIST_CACHE"] = (
-        str(Path(".cache-aeroassist-bench").resolve()) if args.warm else str(Path(tmp.name) / "cache")
+        str(Path(".cache-aeroassist-bench").resolve())
+        if args.warm
+        else str(Path(tmp.name) / "cache")
     )
     cmd = [sys.executable, "-m", "aeroassist", "study", "--out", str(out), "--quiet", *args.rest]
     load0 = os.getloadavg()
