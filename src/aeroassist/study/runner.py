@@ -486,7 +486,10 @@ def run_study(
         min-peak cases, and the bounded series with its min-peak case); 1 solves everything
         here, in order.  Every case is solved the same way and from the same starts either way
         (the results are those of the sequential study); with more than one lane, cases reach
-        ``on_case`` and ``progress`` in the order they finish.
+        ``on_case`` and ``progress`` in the order they finish.  The lanes are "spawn"
+        processes: a script that calls this with ``workers > 1`` needs the ``if __name__ ==
+        "__main__":`` guard (without it the worker fails to start, and this process then
+        solves that lane's cases itself, after its own).
 
     Returns
     -------
