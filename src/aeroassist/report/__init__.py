@@ -189,11 +189,19 @@ class FigureSpec:
     x: str = "t"
 
     def draw(self):
-        """Draw the figure (a matplotlib Figure)."""
+        """Draw the figure (a matplotlib Figure; a trajectory figure re-uses this process's
+        previous one of the same layout, see :func:`aeroassist.plots.trajectory_figure`)."""
         curves = [c.curve() for c in self.curves]
         if self.kind == "altitude_speed":
             return plots.altitude_speed_figure(curves, title=self.title)
-        return plots.trajectory_figure(curves, x=self.x, title=self.title)
+        fig = plots.trajectory_figure(curves, x=self.x, title=self.title,
+                                      figure=_LAST_FIGURE.get(self.x))
+        _LAST_FIGURE[self.x] = fig
+        return fig
+
+
+#: The last trajectory figure drawn in this process, per x axis (re-used by the next one).
+_LAST_FIGURE: dict[str, Any] = {}
 
 
 def _light(sol):
@@ -264,6 +272,32 @@ def group_figure_specs(result: StudyResult) -> list[FigureSpec]:
     return specs
 
 
+def _signature(spec: FigureSpec) -> tuple:
+    """What a figure shows, to tell whether two specs of one stem draw the same picture (each
+    curve's label, style, J and number of samples)."""
+    return (spec.stem, spec.caption, spec.section, spec.kind, spec.title, spec.x,
+            tuple((c.label, c.color, c.linestyle, c.costates, c.solution.cost,
+                   len(c.solution.trajectory["t"])) for c in spec.curves))
+
+
+def _ready_overlays(expected, received: dict[str, CaseResult]) -> list[FigureSpec]:
+    """The overlays of the groups whose cases (and the cases they reference) are all solved,
+    drawn from exactly the cases the whole study's overlay of that group shows."""
+    out: list[FigureSpec] = []
+    groups: dict[str, list] = {}
+    for c in expected:
+        groups.setdefault(c.group, []).append(c)
+    for gname, members in groups.items():
+        need = {c.name for c in members} | {r for c in members for r in c.references}
+        if not need <= set(received):
+            continue
+        part = StudyResult(cases=tuple(received[c.name] for c in expected if c.name in need),
+                           total_time_s=0.0, started="", direct_available=True,
+                           direct_time_available=True)
+        out += [s for s in group_figure_specs(part) if s.section == f"group-{gname}"]
+    return out
+
+
 def figure_specs(result: StudyResult) -> list[FigureSpec]:
     """Every figure of a study: the overlays per group, then the figures of each case."""
     return group_figure_specs(result) + [s for c in result.cases for s in case_figure_specs(c)]
@@ -283,7 +317,8 @@ def _save(fig, folder: Path, stem: str, vector: str | None, dpi: int) -> tuple[b
     w, h = canvas.get_width_height()
     image = Image.frombuffer("RGBA", (w, h), canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
     buf = io.BytesIO()
-    image.save(buf, format="png", dpi=(dpi, dpi))
+    # zlib level 1: the same pixels, ~10 % larger files, 40 % less encoding time than level 6
+    image.save(buf, format="png", dpi=(dpi, dpi), compress_level=1)
     png = buf.getvalue()
     paths = [folder / f"{stem}.png"]
     paths[0].write_bytes(png)
@@ -300,6 +335,16 @@ def render_figure(spec: FigureSpec, folder: Path, vector: str | None,
     """Draw and save one figure; returns ``(stem, PNG bytes, paths written)``."""
     png, paths = _save(spec.draw(), Path(folder), spec.stem, vector, dpi)
     return spec.stem, png, paths
+
+
+def _render_timed(spec: FigureSpec, folder: Path, vector: str | None,
+                  dpi: int) -> tuple[str, bytes, list[Path], float]:
+    """:func:`render_figure` and the CPU seconds it took (of the process that drew it)."""
+    import time
+
+    c0 = time.process_time()
+    stem, png, paths = render_figure(spec, folder, vector, dpi)
+    return stem, png, paths, time.process_time() - c0
 
 
 class FigureRenderer:
@@ -325,24 +370,47 @@ class FigureRenderer:
             self._pool = ProcessPoolExecutor(max_workers=workers,
                                              mp_context=multiprocessing.get_context("spawn"))
         self._jobs: dict[str, tuple[FigureSpec, Any]] = {}
+        #: figures drawn and the CPU seconds they took (in whichever process drew them)
+        self.drawn = 0
+        self.cpu_s = 0.0
+        #: figures queued early whose final version showed other curves (drawn twice)
+        self.redrawn = 0
 
     def submit(self, spec: FigureSpec) -> None:
         """Queue a figure (once per stem), drawn in a worker process or when collected."""
         if spec.stem in self._jobs:
             return
-        fut = (self._pool.submit(render_figure, spec, self.folder, self.vector, self.dpi)
+        fut = (self._pool.submit(_render_timed, spec, self.folder, self.vector, self.dpi)
                if self._pool is not None else None)
         self._jobs[spec.stem] = (spec, fut)
 
+    def expect(self, cases) -> None:
+        """The study's cases (StudyCase), so that :meth:`submit_case` can queue each group's
+        overlays as soon as that group's cases are solved (not all at the end)."""
+        self._expected = list(cases)
+        self._received: dict[str, CaseResult] = {}
+
     def submit_case(self, case: CaseResult) -> None:
-        """Queue the figures of a solved case."""
+        """Queue the figures of a solved case (and the overlays of a group it completes)."""
         for spec in case_figure_specs(case):
+            self.submit(spec)
+        expected = getattr(self, "_expected", None)
+        if not expected:
+            return
+        self._received[case.name] = case
+        for spec in _ready_overlays(expected, self._received):
             self.submit(spec)
 
     def collect(self, specs: Sequence[FigureSpec],
                 on_figure: Callable[[int, int, str], None] | None = None):
-        """Yield ``(spec, png, paths)`` for ``specs`` in order, drawing what is not queued."""
+        """Yield ``(spec, png, paths)`` for ``specs`` in order, drawing what is not queued (or
+        what was queued early with other content: an overlay is redrawn unless its queued spec
+        shows the same curves)."""
         for spec in specs:
+            queued = self._jobs.get(spec.stem)
+            if queued is not None and _signature(queued[0]) != _signature(spec):
+                del self._jobs[spec.stem]
+                self.redrawn += 1
             self.submit(spec)
         try:
             for k, spec in enumerate(specs):
@@ -350,9 +418,11 @@ class FigureRenderer:
                     on_figure(k, len(specs), spec.stem)
                 _, fut = self._jobs[spec.stem]
                 if fut is None:
-                    _, png, paths = render_figure(spec, self.folder, self.vector, self.dpi)
+                    _, png, paths, cpu = _render_timed(spec, self.folder, self.vector, self.dpi)
                 else:
-                    _, png, paths = fut.result()
+                    _, png, paths, cpu = fut.result()
+                self.drawn += 1
+                self.cpu_s += cpu
                 yield spec, png, paths
         finally:
             self.close()
@@ -494,6 +564,10 @@ def write_study(
         summary["problem"]["configuration"] = problem_to_mapping(first)
     except ValueError:
         pass
+    import time
+
+    timings = summary.setdefault("timings", {})
+    c0 = time.process_time()
     csvs: list[Path] = []
     for c, rec in zip(result.cases, summary["cases"]):
         rec["files"] = {"csv": [], "figures": []}
@@ -503,8 +577,11 @@ def write_study(
                 p = write_solution_csv(sol, csvdir / f"{c.name}_{which}.csv")
                 csvs.append(p)
                 rec["files"]["csv"].append(str(p.relative_to(folder)))
+    timings["csv_cpu_s"] = time.process_time() - c0
     images: dict[str, list[tuple[str, str, str]]] = {}
     figures: list[Path] = []
+    w0, c0 = time.perf_counter(), time.process_time()
+    cpu_before, drawn_before = renderer.cpu_s, renderer.drawn
     specs = figure_specs(result)
     by_name = {c["name"]: c for c in summary["cases"]}
     for spec, png, paths in renderer.collect(specs, on_figure):
@@ -514,6 +591,13 @@ def write_study(
         if spec.section.startswith("case-"):
             by_name[spec.section[5:]]["files"]["figures"] += [str(p.relative_to(folder))
                                                               for p in paths]
+    # the figures' own CPU (in the worker process, most of it while the study was solving),
+    # and the wait here for those not drawn yet plus the base64 of every PNG
+    timings["figures_cpu_s"] = renderer.cpu_s - cpu_before
+    timings["figures_drawn"] = renderer.drawn - drawn_before
+    timings["figures_redrawn"] = renderer.redrawn
+    timings["figures_collect_wall_s"] = time.perf_counter() - w0
+    timings["figures_collect_cpu_s"] = time.process_time() - c0
     if plane_change is not None:
         from .planechange import plane_change_figures
 
@@ -530,12 +614,16 @@ def write_study(
         "figures": [str(p.relative_to(folder)) for p in figures],
     }
     summary_text = json.dumps(jsonable(summary), indent=1, allow_nan=False) + "\n"
-    summary_path = folder / "summary.json"
-    summary_path.write_text(summary_text)
-    # the HTML from exactly what summary.json holds (parsed back: same floats, same Nones)
+    # the HTML from exactly what summary.json holds (parsed back: same floats, same Nones); the
+    # HTML shows no timing, so its own CPU time is added to summary.json afterwards
+    c0 = time.process_time()
     report_path = folder / "report.html"
     report_path.write_text(render_html(json.loads(summary_text), images,
                                        vector=renderer.vector), encoding="utf-8")
+    timings["html_cpu_s"] = time.process_time() - c0
+    summary_text = json.dumps(jsonable(summary), indent=1, allow_nan=False) + "\n"
+    summary_path = folder / "summary.json"
+    summary_path.write_text(summary_text)
     return StudyFiles(folder=folder, report=report_path, summary=summary_path,
                       csvs=tuple(csvs), figures=tuple(figures))
 
