@@ -41,6 +41,10 @@ def _guidance_common_arguments(parser: argparse.ArgumentParser) -> None:
                              "the rotating Earth")
     parser.add_argument("--update-interval", metavar="S", type=positive_float, default=5.0,
                         help="seconds between guidance updates (stored, closed-loop; default 5)")
+    parser.add_argument("--heating-limit", metavar="RATIO", type=finite_float, default=None,
+                        help="closed-loop: hold the peak heating rate under RATIO x the "
+                             "design's peak as the vehicle sees it, less an 8 %% margin (the "
+                             "heat-rate limiter; default: off, the plan alone)")
     parser.add_argument("--nav", choices=("perfect", "errors"), default="perfect",
                         help="perfect (default): the guidance sees the true state and drag; "
                              "errors: entry-state knowledge errors and accelerometer bias and "
@@ -118,6 +122,13 @@ def _guidance_law(args: argparse.Namespace):
 
     if args.law == "open-loop":
         return law_from_name("open-loop")
+    if args.heating_limit is not None:
+        if args.law != "closed-loop":
+            raise UserError("--heating-limit: only with --law closed-loop")
+        if not 0.5 <= args.heating_limit <= 10.0:
+            raise UserError(f"--heating-limit {args.heating_limit:g}: must be in [0.5, 10]")
+        return law_from_name(args.law, update_interval_s=args.update_interval,
+                             heating_limit=args.heating_limit)
     return law_from_name(args.law, update_interval_s=args.update_interval)
 
 
@@ -132,7 +143,17 @@ def _navigation_model(args: argparse.Namespace):
                            accel_noise_micro_g=args.accel_noise_ug)
 
 
-def _guidance_design(problem, law, out: TextIO, control=None):
+def _design_peak(des, model: str) -> dict:
+    """The design's peak heating rate as the vehicle sees it, with its frame."""
+    from ..guidance.truth import design_heating
+
+    h = design_heating(des, omega=0.0 if model == "planar" else None)
+    return {"nominal_peak_qdot_w_cm2": h.peak_relative_w_cm2,
+            "nominal_peak_qdot_frame": "inertial" if h.omega == 0.0 else "earth-relative",
+            "nominal_peak_qdot_inertial_w_cm2": h.peak_inertial_w_cm2}
+
+
+def _guidance_design(problem, law, out: TextIO, control=None, rotating: bool = False):
     from ..guidance import design
 
     biases = getattr(law, "biases", None)
@@ -140,7 +161,8 @@ def _guidance_design(problem, law, out: TextIO, control=None):
                      f"(solved once, then loaded from the cache)\n")
     if control is not None:  # the plan's vehicle: trimmed drag, bounded lift (BankControl)
         return control.design(problem, table_biases=biases)
-    return design(problem, table_biases=biases)
+    # the full truth: the design solved for the Earth-relative flow the vehicle sees
+    return design(problem, table_biases=biases, rotating=rotating)
 
 
 def _guide_arguments(parser: argparse.ArgumentParser) -> None:
@@ -214,7 +236,7 @@ def _guide(args: argparse.Namespace, out: TextIO) -> int:
     control = _bank_control(args)
     dispersion = _guide_dispersion(args)
     law = _guidance_law(args)
-    des = _guidance_design(problem, law, out, control)
+    des = _guidance_design(problem, law, out, control, rotating=args.model == "full")
     result = fly(des, law, dispersion, settings=TruthSettings(model=args.model, control=control))
     s = result.summary()
     nominal_dv2 = des.delta_v2_km_s
@@ -225,7 +247,9 @@ def _guide(args: argparse.Namespace, out: TextIO) -> int:
             "nominal_exit_V_km_s": des.summary["exit_V"],
             "nominal_exit_gamma_rad": des.summary["exit_gamma"],
             "nominal_apogee_altitude_km": des.summary["final_altitude_km"],
-            "nominal_peak_qdot_w_cm2": des.summary["peak_qdot_w_cm2"],
+            # the design's peak as the vehicle sees it (Earth-relative flow; the planar truth
+            # does not rotate) and the energy model's own inertial-speed figure
+            **_design_peak(des, args.model),
             # the exit orbit from the inertial exit velocity, and the Earth-relative exit state
             "exit_inertial": result.exit_inertial, "exit_relative": result.exit_relative}
     if args.out is not None:
@@ -266,7 +290,8 @@ def _guide(args: argparse.Namespace, out: TextIO) -> int:
         t.row("Earth-relative exit speed, angle",
               f"{rel['speed_km_s']:.6f} km/s, {rel['gamma_rad']:.6f}", "rad")
     t.row("peak heating rate", _f(s["peak_qdot_w_cm2"], 2),
-          f"W/cm^2 (design {des.summary['peak_qdot_w_cm2']:.2f})")
+          f"W/cm^2 (design {data['nominal_peak_qdot_w_cm2']:.2f}, "
+          f"{data['nominal_peak_qdot_frame']} flow)")
     if control is not None:
         t.row("bank reversals", str(s["reversals"]))
         t.row("max bank rate, acceleration", f"{s['max_bank_rate_deg_s']:.3f} deg/s, "

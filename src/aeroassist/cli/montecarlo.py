@@ -105,7 +105,7 @@ def _montecarlo(args: argparse.Namespace, out: TextIO) -> int:
             check_scheduler(args.scheduler)
         except SchedulerError as exc:
             raise UserError(str(exc)) from None
-    des = _guidance_design(problem, law, out, control)
+    des = _guidance_design(problem, law, out, control, rotating=args.model == "full")
     spec = MonteCarloSpec(des, law, dispersions, args.seed,
                           TruthSettings(model=args.model, control=control))
     folder = pathlib.Path(args.out)
@@ -153,7 +153,10 @@ def _montecarlo(args: argparse.Namespace, out: TextIO) -> int:
               f"e.g. sample {first['sample']}: {first['message'][:60]}")
     t.row("|dV2 - nominal| <= 20 m/s", _f(stats["dv2_within_20ms_fraction"], 4))
     t.row("peak heating rate < 100 W/cm^2", _f(stats["qdot_under_100_fraction"], 4))
-    t.row("peak heating <= 1.1 x design's", _f(stats["qdot_within_110pct_fraction"], 4))
+    ref = stats.get(stats.get("qdot_reference", ""), float("nan"))
+    t.row("peak heating <= 1.1 x design's", _f(stats["qdot_within_110pct_fraction"], 4),
+          f"design {ref:.2f} W/cm^2, "
+          f"{'earth-relative' if args.model == 'full' else 'inertial'} flow")
     t.row("|exit inclination error| <= 0.05 deg",
           _f(stats["inclination_within_005deg_fraction"], 4))
     if stats["reversals"]["mean"] is not None:

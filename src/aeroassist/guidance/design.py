@@ -77,6 +77,10 @@ class GuidanceDesign:
 
     ``e, t, V, gamma, p_V, p_gamma, C_L`` (n,) sample the nominal Solution (strictly increasing
     e); ``summary`` holds its scalar figures; ``fingerprint`` identifies the design (cache key).
+    ``model`` is the energy model the pass was solved on and the guidance plans with when it is
+    not ``problem`` (the rotating design, :func:`design` with ``rotating=True``): the same
+    problem with the Earth-relative flow's dynamic-pressure factor in its density and the
+    heating weight that goes with it; ``problem`` stays the truth's.
     """
 
     problem: object
@@ -91,6 +95,13 @@ class GuidanceDesign:
     fingerprint: str
     table: StoredTable | None = None
     meta: dict = field(default_factory=dict)
+    model: object = None
+
+    @property
+    def plan_problem(self):
+        """The energy model the guidance plans and estimates the density with (``model``, or
+        ``problem`` when the design is not rotating)."""
+        return self.problem if self.model is None else self.model
 
     @property
     def Z(self) -> np.ndarray:
@@ -204,8 +215,53 @@ def _table(problem, nominal, biases, points) -> StoredTable:
 
 
 
+def rotating_model(problem, factor: float):
+    """The energy model of ``problem`` as the vehicle flies it over the rotating Earth, to the
+    order of a constant ``factor = (V_rel / V)^2``.
+
+    The drag and lift are the Earth-relative flow's, ``rho V_rel^2 / 2`` (eqs. 12, 14, truth
+    (1)-(6)), where the energy model has ``rho V^2 / 2``: the model's density is multiplied by
+    ``factor``.  The heating term of the cost is ``c1 int qdot^2 dt`` (eq. 30) with the
+    relative speed in (29), ``qdot^2 dt = 2 A^2 V_rel^4 / (V S_bar C_D) de`` (the drag's power
+    on the inertial velocity is ``D V``), i.e. ``factor^2`` times the model's ``c1bar V^3 / C_D``
+    (eq. 32): the same weights ratio is ``c2bar / factor^2`` (c2bar is a run-time parameter of
+    the compiled engine, c1bar is not).  ``factor = 1`` returns ``problem``.
+    """
+    f = float(factor)
+    if not 0.0 < f <= 10.0:
+        raise ValueError(f"factor = {factor!r}: must be in (0, 10]")
+    if f == 1.0:
+        return problem
+    return problem.replace(
+        atmosphere=PerturbedAtmosphere(problem.atmosphere, density_bias=f)
+    ).with_weights(c2bar=problem.cost.c2bar / (f * f))
+
+
+def _rotating_design(problem, *, table_biases, table_points, cache, direct_fallback):
+    """:func:`design` with ``rotating=True``: the design solved for the flow the vehicle sees."""
+    from .truth import design_heating
+
+    def factor(d):  # (V_rel/V)^2 at the Earth-relative heating peak of design d's pass
+        h = design_heating(d)
+        i = int(np.argmax(h.qdot_relative))
+        return float((h.V_relative[i] / h.V[i]) ** 2)
+
+    d0 = design(problem, cache=cache, direct_fallback=direct_fallback)  # the inertial pass
+    f = factor(d0)
+    model = rotating_model(problem, f)
+    dm = design(model, table_biases=table_biases, table_points=table_points, cache=cache,
+                direct_fallback=direct_fallback)
+    fp = hashlib.sha256(f"{dm.fingerprint}|rotating".encode()).hexdigest()[:20]
+    out = dataclasses.replace(dm, problem=problem, model=model, fingerprint=fp)
+    # the factor on the rotating design's own pass: the fixed point's residual
+    f1 = factor(out)
+    out.meta.update(rotation_factor=f, rotation_factor_own_pass=f1)
+    return out
+
+
 def design(problem, *, table_biases=None, table_points: int = DEFAULT_TABLE_POINTS,
-           cache: bool = True, direct_fallback: bool = False) -> GuidanceDesign:
+           cache: bool = True, direct_fallback: bool = False,
+           rotating: bool = False) -> GuidanceDesign:
     """Solve the nominal optimal pass (and the stored table when ``table_biases`` is given).
 
     Parameters
@@ -224,6 +280,13 @@ def design(problem, *, table_biases=None, table_points: int = DEFAULT_TABLE_POIN
         schedule, e.g. bank-angle control's plan, :mod:`.bank`) as the nominal, with its status
         and message in ``meta`` (for a closed loop, whose re-plans correct the miss).  Not with
         a table.
+    rotating : bool
+        Solve the design for the flow the vehicle sees over the rotating Earth (the full
+        truth; ``problem.earth.rotation_rad_s``, nothing changes when it is 0): the energy model
+        :func:`rotating_model` with the factor ``(V_rel/V)^2`` at the Earth-relative heating
+        peak of the inertial design (:func:`~aeroassist.guidance.truth.design_heating`),
+        ``model`` of the result; ``meta["rotation_factor"]`` is that factor and
+        ``meta["rotation_factor_own_pass"]`` the same on the rotating design's own pass.
 
     Returns
     -------
@@ -243,6 +306,9 @@ def design(problem, *, table_biases=None, table_points: int = DEFAULT_TABLE_POIN
             raise ValueError(f"table_points = {table_points!r}: must be an integer >= 8")
     else:
         tb = None
+    if rotating and problem.earth.rotation_rad_s != 0.0:
+        return _rotating_design(problem, table_biases=table_biases, table_points=table_points,
+                                cache=cache, direct_fallback=direct_fallback)
     # The energy model is posed in the orbit plane: the plane and the entry point on it
     # (problem.orbits' inclination, latitude, heading) change nothing it solves, so the solve is
     # keyed (and cached) without them; the design carries the whole problem and a fingerprint

@@ -21,6 +21,7 @@ re-planner's stiff penalty (the mode that worked is tried first next time).
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 
 import numpy as np
@@ -39,6 +40,12 @@ DESIGN_OPTS = Engine(mesh_tol=1e-5, intervals=10)
 FALLBACK_OPTS = Engine(mesh_tol=1e-5, intervals=40)
 
 _DESIGNS: dict = {}
+_LIMITERS: dict = {}
+
+#: The heat-rate limiter's time constants (s): of the heating rate's approach to the cap
+#: (:class:`HeatRateLimiter`) and of the flight-path angle's to the limiter's floor.
+LIMITER_TAU_Q_S = 2.0
+LIMITER_TAU_GAMMA_S = 2.0
 
 
 def engine_design(design):
@@ -48,17 +55,111 @@ def engine_design(design):
     if sol is None:
         if len(_DESIGNS) > 8:
             _DESIGNS.clear()
-        sol = solve_engine(design.problem, design, opts=DESIGN_OPTS, verify=False, throw=False)
+        sol = solve_engine(design.plan_problem, design, opts=DESIGN_OPTS, verify=False, throw=False)
         if not sol.success:
             # the 10-interval first mesh is too coarse for some designs (measured: the bank
             # channel's plan with C_L in [-0.9, 0.9] fails on it and converges from 40)
-            sol = solve_engine(design.problem, design, opts=FALLBACK_OPTS, verify=False,
+            sol = solve_engine(design.plan_problem, design, opts=FALLBACK_OPTS, verify=False,
                                throw=False)
         if not sol.success:
             raise RuntimeError(f"closed loop (engine): the design pass did not converge on the "
                                f"engine ({sol.message})")
         _DESIGNS[design.fingerprint] = sol
     return sol
+
+
+def with_density_factor(problem, k: float):
+    """``problem`` with its density multiplied by ``k``, as one pure density factor on the base
+    model (the engine's run-time input, :func:`~aeroassist.solvers.engine.split_density`): the
+    rotating design's model already carries one (:func:`~.design.rotating_model`)."""
+    atm = problem.atmosphere
+    if isinstance(atm, PerturbedAtmosphere) and atm.scale_height_error == 0.0 \
+            and atm.profile_rms == 0.0:
+        return problem.replace(atmosphere=PerturbedAtmosphere(
+            atm.base, density_bias=atm.density_bias * k))
+    return problem.replace(atmosphere=PerturbedAtmosphere(atm, density_bias=k))
+
+
+class HeatRateLimiter:
+    """Hold the heating rate under a cap by raising C_L above the plan's (the closed loop's
+    ``heating_limit``).
+
+    The energy model's optimum minimises ``c1 int qdot^2 dt`` (eq. 30); its weights do not move
+    its peak (measured, report case, c2bar 1 -> 0.2: peak 83.776 -> 83.774 W/cm^2), so the
+    limit is a path constraint, flown the way entry guidance flies a heat-rate limit: from the
+    estimated heating rate ``qhat`` and (29), ``d ln qdot / dt = -V sin(gamma) / (2 H) + 3
+    Vdot / V``; asking ``qhat`` to approach the cap ``qc`` no faster than ``ln(qc / qhat) /
+    tau_q`` (the deceleration's term left out: conservative) bounds the flight-path angle from
+    below, ``sin(gamma_min) = -2 H ln(qc / qhat) / (V tau_q)``, and the lift that brings
+    gamma to it in ``tau_gamma`` (eq. 5, planar) is
+    ``L/m = V (gamma_min - gamma) / tau_gamma + (g - V^2 / r) cos(gamma)``.  The command is
+    ``max(C_L plan, L/m / (qbar S_bar))``, continuous: far below the cap gamma_min is far below
+    gamma and the plan's C_L is flown.  The estimate is the planning model's: the density at the
+    drag-fitted factor ``k(h)`` and, over the rotating Earth, the truth's rate is ``(V_rel/V)^2``
+    times the model's (the model's dynamic pressure is the relative flow's, :func:`~.design.
+    rotating_model`), the factor taken along the design's ground track.
+    """
+
+    def __init__(self, design, cap_w_cm2: float) -> None:
+        from .truth import design_heating
+
+        problem = design.plan_problem
+        self.cap = float(cap_w_cm2)
+        self.mu = problem.earth.mu_km3_s2
+        self.S_bar = problem.vehicle.S_bar_km2_kg
+        self.rE = problem.earth.radius_km
+        self._heating = problem.heating
+        # log rho(h) of the planning model on a 20 m grid (interpolated: the limiter runs in
+        # every control evaluation of the integrator)
+        self._h = np.linspace(0.0, problem.top_radius_km - self.rE, 8001)
+        self._lrho = np.log(np.asarray(problem.atmosphere.density(self._h), float))
+        h = design_heating(design)
+        if design.model is None:  # the design's own world: no conversion
+            self._e, self._f = design.e[[0, -1]], np.ones(2)
+        else:
+            self._e, self._f = design.e, (h.V_relative / h.V) ** 2
+        # the local density scale height at the design's heating peak (the limiter's H)
+        i = int(np.argmax(h.qdot_relative))
+        hp = float(problem.earth.mu_km3_s2 / (design.e[i] + 0.5 * design.V[i] ** 2)
+                   - problem.earth.radius_km)
+        atm = problem.atmosphere
+        self.H = float(-atm.density(hp) / atm.density_gradient(hp))
+        self.reference_w_cm2 = h.peak_relative_w_cm2
+
+    def heat_rate(self, r: float, V: float, k: float) -> tuple[float, float]:
+        """(estimated heating rate of the truth, W/cm^2; the model's density, kg/km^3) at the
+        inertial (r, V) and density factor k."""
+        rho = math.exp(float(np.interp(r - self.rE, self._h, self._lrho)))
+        e = self.mu / r - 0.5 * V * V
+        f = float(np.interp(e, self._e, self._f))
+        return float(self._heating.rate(k * rho, V)) * f, rho
+
+    def command(self, r: float, V: float, gamma: float, k: float, cl_plan: float) -> float:
+        """C_L: the plan's, or the limiter's when it is larger."""
+        qhat, rho = self.heat_rate(r, V, k)
+        x = -2.0 * self.H * math.log(self.cap / qhat) / (V * LIMITER_TAU_Q_S)
+        if x <= -1.0:
+            return cl_plan
+        g_min = math.asin(min(x, 1.0))
+        lm = V * (g_min - gamma) / LIMITER_TAU_GAMMA_S \
+            + (self.mu / (r * r) - V * V / r) * math.cos(gamma)
+        cl = lm / (0.5 * k * rho * V * V * self.S_bar)
+        return max(cl_plan, cl)
+
+
+def heat_rate_limiter(design, limit: float, margin: float) -> HeatRateLimiter:
+    """The cached :class:`HeatRateLimiter` of a design, cap ``limit (1 - margin)`` times its
+    peak as the vehicle sees it."""
+    key = (design.fingerprint, limit, margin)
+    lim = _LIMITERS.get(key)
+    if lim is None:
+        if len(_LIMITERS) > 8:
+            _LIMITERS.clear()
+        from .truth import design_heating
+
+        ref = design_heating(design).peak_relative_w_cm2
+        lim = _LIMITERS[key] = HeatRateLimiter(design, limit * (1.0 - margin) * ref)
+    return lim
 
 
 class EngineClosedLoopGuide(Guide):
@@ -73,6 +174,10 @@ class EngineClosedLoopGuide(Guide):
         self._opts = dataclasses.replace(DESIGN_OPTS, max_iter=law.max_iter)
         self._fn = point_function(ctx.problem)
         self._modes = ("exact", "penalty")
+        self._P = np.zeros(law.density_terms)
+        self._limiter = None if law.heating_limit is None else heat_rate_limiter(
+            ctx.design, law.heating_limit, law.heating_margin)
+        self.limited = 0  # control evaluations where the limiter's C_L was flown
         self._set_plan(engine_design(ctx.design))
 
     def _set_plan(self, sol) -> None:
@@ -90,11 +195,11 @@ class EngineClosedLoopGuide(Guide):
         if e >= problem.e2 or self._t[-1] - np.interp(e, self._e, self._t) \
                 < self.law.min_time_to_go_s:
             return
-        P = self._est.params(t)
+        P = self._P = self._est.params(t)
         h = r - self.ctx.rE
         k = float(self._est.factor(P, h))
         started = time.perf_counter()
-        q = problem.replace(atmosphere=PerturbedAtmosphere(problem.atmosphere, density_bias=k))
+        q = with_density_factor(problem, k)
         sol = replan_engine(q, self.plan, e0=e, x0=(V, gamma), opts=self._opts,
                             homotopy_budget=self.law.homotopy_budget, exit=self._modes,
                             density_predictor=True, refine_on_failure=1)
@@ -124,7 +229,13 @@ class EngineClosedLoopGuide(Guide):
         control law on the plan's co-states at the measured state."""
         e = self._mu / x[0] - 0.5 * x[1] * x[1]
         if self.law.between == "schedule":
-            return float(np.interp(e, self._e, self._cl))
+            cl = float(np.interp(e, self._e, self._cl))
+            if self._limiter is None:
+                return cl
+            k = float(self._est.factor(self._P, x[0] - self.ctx.rE))
+            c = self._limiter.command(x[0], x[1], x[2], k, cl)
+            self.limited += c > cl
+            return c
         g = self.plan.extra["engine"]
         Pp, D = g["P"], g["D"]
         z = self.plan.extra["costate_of_e"](e)

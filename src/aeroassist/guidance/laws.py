@@ -24,6 +24,13 @@ by the re-plans as a disturbance.  Measured on nominal flights (re-plan every 5 
 with the engine re-planner (no failed update; the fast one: 0.095 km, 0.009 m/s, 5 failed
 updates of 200; ``tests/test_guidance.py``); the open loop (the nominal C_L(e) on the
 inertial energy) skips out prograde and at 51.6 deg (127 and 102 m/s of ΔV2) and falls retrograde.
+The design flown in the full truth is the rotating one (``design(..., rotating=True)``,
+:func:`~aeroassist.guidance.design.rotating_model`): the energy model with the relative flow's
+dynamic-pressure factor ``(V_rel/V)^2`` at the heating peak in its density (0.895 prograde,
+1.111 retrograde, 0.935 at 51.6 deg) and the heating weight that goes with it, so that the
+drag-fitted factor reads ~1 on a nominal flight and the design's predicted peak is what the
+flight heats (nominal flight / design 0.990, 1.009, 0.994; with the inertial design the loop
+re-planned at a factor 0.907 from the first update and flew 4.5 % above it, prograde).
 
 A law is configuration only; :meth:`guide` makes a :class:`Guide` for one flight from a
 :class:`GuidanceContext` (the per-process objects: the compiled re-planner, the nominal plan, the
@@ -180,6 +187,15 @@ class ClosedLoop:
         default: the Radau collocation of :mod:`aeroassist.solvers.engine`, exact), or the
         Hermite-Simpson :class:`~aeroassist.solvers.fast.Replanner` (a cross-check; its J is
         ~1e-4 off and more of its updates fail).
+    heating_limit : float or None
+        Hold the peak heating rate under ``heating_limit`` times the design's peak as the
+        vehicle sees it (:func:`~aeroassist.guidance.truth.design_heating`), less
+        ``heating_margin`` (a fraction of the limit): the heat-rate limiter of
+        :mod:`aeroassist.guidance.engine_guide` raises C_L above the plan's when the estimated
+        heating rate would cross the cap.  None (the default): the plan alone.  Engine only.
+    heating_margin : float
+        The limiter's cap is ``heating_limit (1 - heating_margin)`` times the design's peak (the
+        margin covers the estimate's error: the drag-fitted density and the navigation).
     """
 
     update_interval_s: float = 5.0
@@ -191,6 +207,8 @@ class ClosedLoop:
     max_iter: int | None = None
     homotopy_budget: int = 40
     replanner: str = "engine"
+    heating_limit: float | None = None
+    heating_margin: float = 0.08
     name: ClassVar[str] = "closed-loop"
 
     def __post_init__(self) -> None:
@@ -206,6 +224,14 @@ class ClosedLoop:
             object.__setattr__(self, "max_iter", 30 if self.replanner == "engine" else 10)
         if int(self.max_iter) != self.max_iter or self.max_iter < 1:
             raise ValueError(f"max_iter = {self.max_iter!r}: must be an integer >= 1")
+        if self.heating_limit is not None:
+            if not 0.5 <= self.heating_limit <= 10.0:
+                raise ValueError(f"heating_limit = {self.heating_limit!r}: must be in [0.5, 10] "
+                                 f"or None")
+            if self.replanner != "engine":
+                raise ValueError("heating_limit: only with replanner='engine'")
+        if not 0.0 <= self.heating_margin < 0.5:
+            raise ValueError(f"heating_margin = {self.heating_margin!r}: must be in [0, 0.5)")
 
     def guide(self, ctx: GuidanceContext) -> Guide:
         """The guide of one flight (re-planning from the current state)."""
@@ -217,12 +243,15 @@ class ClosedLoop:
 
     def describe(self) -> dict:
         """The law and its options, as stored with a Monte Carlo run."""
-        return {"law": self.name, "update_interval_s": self.update_interval_s,
-                "intervals": self.intervals, "density_terms": self.density_terms,
-                "density_prior": self.density_prior,
-                "between": self.between, "min_time_to_go_s": self.min_time_to_go_s,
-                "max_iter": self.max_iter, "homotopy_budget": self.homotopy_budget,
-                "replanner": self.replanner}
+        out = {"law": self.name, "update_interval_s": self.update_interval_s,
+               "intervals": self.intervals, "density_terms": self.density_terms,
+               "density_prior": self.density_prior,
+               "between": self.between, "min_time_to_go_s": self.min_time_to_go_s,
+               "max_iter": self.max_iter, "homotopy_budget": self.homotopy_budget,
+               "replanner": self.replanner}
+        if self.heating_limit is not None:  # (absent: the stores made before it still match)
+            out.update(heating_limit=self.heating_limit, heating_margin=self.heating_margin)
+        return out
 
 
 def law_from_name(name: str, **options):
@@ -251,7 +280,7 @@ class GuidanceContext:
     def __init__(self, design: GuidanceDesign, law) -> None:
         self.design = design
         self.law = law
-        self.problem = design.problem
+        self.problem = design.plan_problem  # the energy model planned with
         self.mu = self.problem.earth.mu_km3_s2
         self.rE = self.problem.earth.radius_km
         self.schedule = EnergySchedule(design.e, design.C_L, kind="cubic")

@@ -458,8 +458,9 @@ def heating_reference(spec: MonteCarloSpec) -> dict:
     truth and a zero rotation rate do not rotate: there it is the inertial figure, exactly).
     ``qdot_reference`` names the one the ratio uses: the relative one -- the truth's heating
     is the Earth-relative flow's, and over the rotating Earth the inertial figure is not what
-    a flight of the design heats (retrograde 1.171 x it, prograde 0.847 x).  Only the
-    reference changes: the design's optimisation still uses the inertial speed.
+    a flight of the design heats (retrograde 1.171 x it, prograde 0.847 x).  With the full
+    truth the CLI flies the rotating design (``design(..., rotating=True)``), solved for that
+    flow: its relative figure is its own prediction (the inertial one is its model's).
     """
     inertial = float(spec.design.summary["peak_qdot_w_cm2"])
     omega = 0.0 if spec.settings.model == "planar" else None

@@ -655,8 +655,11 @@ def design_heating(design: GuidanceDesign, *, omega: float | None = None) -> Des
     (latitude, inertial heading -- the full model's entry) at the downrange angle
     ``int V cos(gamma) / r dt`` (trapezoidal on the design's samples), converted to
     Earth-relative (:func:`~aeroassist.frames.to_relative`: the transport velocity
-    ``omega r cos(latitude)`` east) and put into (29).  The design is not changed: its
-    optimisation still uses the inertial speed; this is the heating a vehicle flying it sees.
+    ``omega r cos(latitude)`` east) and put into (29) with the truth's atmosphere
+    (``design.problem``).  The design is not changed.  For a rotating design
+    (``design(..., rotating=True)``: the energy model with the relative flow's dynamic pressure,
+    :func:`~.design.rotating_model`) this is the design's own prediction of what the vehicle
+    heats; its other way is the model's peak times ``(V_rel/V)^2`` (tests/test_guidance.py).
 
     Parameters
     ----------
