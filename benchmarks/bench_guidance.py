@@ -44,7 +44,9 @@ Not a test (the Monte Carlo takes tens of minutes).  Run from the repository:
 * ``heating`` (issue 10): per orbit plane, the design's peak heating rate at the inertial and
   at the Earth-relative speed (:func:`~aeroassist.guidance.truth.design_heating`), the ratio,
   the analytic (V_rel/V)^3 at the peak, the equatorial closed form and the nominal closed-loop
-  flight's peak in the full rotating truth.
+  flight's peak in the full rotating truth -- for the inertial design and for the rotating one
+  (``design(..., rotating=True)``; its second way: the model's peak times (V_rel/V)^2).
+  ``rotating --heating-limit 1.1`` flies the closed loop's heat-rate limiter.
 
 Wall-clock figures depend on the machine and on what else runs on it; benchmarks/README.md says
 what machine the recorded figures come from.
@@ -277,7 +279,7 @@ PLANES = (("equatorial prograde", 0.0, 0.0), ("equatorial retrograde", 180.0, 0.
 
 def bench_rotating(args) -> dict:
     out_dir = Path(args.out)
-    law = ClosedLoop()
+    law = ClosedLoop(heating_limit=args.heating_limit)
     control = BankControl(C_L_trim=args.cl_trim) if args.control == "bank" else None
     settings = TruthSettings(model="full", control=control)
     # --nav errors: the CLI's default sigmas (guidance/navigation.py)
@@ -293,12 +295,14 @@ def bench_rotating(args) -> dict:
     for label, inc, lat in PLANES:
         p = PROBLEM.replace(orbits=Orbits(inclination_rad=math.radians(inc),
                                           entry_latitude_rad=math.radians(lat)))
-        des = design(p if control is None else control.plan_problem(p))
+        # lift control: the rotating design (the CLI's with --model full)
+        des = design(p, rotating=True) if control is None else design(control.plan_problem(p))
         nominal = fly(des, law, settings=settings)
         spec = MonteCarloSpec(des, law, dispersions, seed=args.seed, settings=settings)
         t0 = time.perf_counter()
         tag = ("" if control is None else f"-bank{args.cl_trim:g}") + (
-            "-nav" if args.nav == "errors" else "")
+            "-nav" if args.nav == "errors" else "") + (
+            "" if args.heating_limit is None else f"-qlim{args.heating_limit:g}")
         path = out_dir / f"rotating-{inc:g}-{lat:g}{tag}.sqlite"
         s = run_montecarlo(spec, args.samples, path, workers=args.workers, resume=True)
         with SampleStore(path, spec.definition(), resume=True) as store:
@@ -357,34 +361,47 @@ def bench_heating(args) -> dict:
     analytic (V_rel/V)^3 at the peak, against the equatorial closed form and against the
     nominal closed-loop flight in the full rotating truth."""
     out = {}
-    print("| orbit | design peak, inertial V (W/cm^2) | with the Earth-relative V | ratio | "
-          "(V_rel/V)^3 at the peak | equatorial closed form | nominal full-truth flight | "
-          "flight / relative |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| orbit | design | (V_rel/V)^2 at the peak, f | model's peak (W/cm^2) | "
+          "relative peak (frames.py) | model's peak x f | equatorial closed form | "
+          "nominal full-truth flight | flight / relative |")
+    print("|---|---|---|---|---|---|---|---|---|")
     w = PROBLEM.earth.rotation_rad_s
     for label, inc, lat in PLANES:
         p = PROBLEM.replace(orbits=Orbits(inclination_rad=math.radians(inc),
                                           entry_latitude_rad=math.radians(lat)))
-        d = design(p)
-        h = design_heating(d)
-        closed = "—"
-        if lat == 0.0 and inc in (0.0, 180.0):
-            # the equator, east (prograde) or west: the flow relative to the atmosphere is
-            # slower / faster by omega r in the horizontal, independent of frames.py
-            r = PROBLEM.earth.mu_km3_s2 / (d.e + 0.5 * d.V ** 2)
-            sign = -1.0 if inc == 0.0 else 1.0
-            Vr = np.hypot(d.V * np.cos(d.gamma) + sign * w * r, d.V * np.sin(d.gamma))
-            q = h.qdot_inertial * (Vr / d.V) ** 3  # (29): qdot ~ sqrt(rho) V^3
-            closed = f"{q.max():.3f}"
-        f = fly(d, ClosedLoop(), settings=TruthSettings(model="full"))
-        out[label] = {**h.as_dict(), "equatorial_closed_form_w_cm2": closed,
-                      "nominal_flight_peak_w_cm2": f.peak_qdot_w_cm2,
-                      "nominal_flight_outcome": f.outcome}
-        print(f"| {label} | {h.peak_inertial_w_cm2:.3f} | {h.peak_relative_w_cm2:.3f} | "
-              f"{h.ratio:.4f} | {h.speed_ratio_cubed_at_peak:.4f} | {closed} | "
-              f"{f.peak_qdot_w_cm2:.3f} ({f.outcome}) | "
-              f"{f.peak_qdot_w_cm2 / h.peak_relative_w_cm2:.4f} |", flush=True)
+        for rot in (False, True):
+            out[f"{label}{' rotating' if rot else ''}"] = _heating_row(label, p, w, lat, inc,
+                                                                       rot)
     return out
+
+
+def _heating_row(label, p, w, lat, inc, rotating) -> dict:
+    """One row of ``bench_heating``: the inertial design or the rotating one."""
+    d = design(p, rotating=rotating)
+    h = design_heating(d)
+    i = int(np.argmax(h.qdot_relative))
+    f2 = float((h.V_relative[i] / h.V[i]) ** 2)
+    closed = "—"
+    if lat == 0.0 and inc in (0.0, 180.0):
+        # the equator, east (prograde) or west: the flow relative to the atmosphere is
+        # slower / faster by omega r in the horizontal, independent of frames.py
+        r = PROBLEM.earth.mu_km3_s2 / (d.e + 0.5 * d.V ** 2)
+        sign = -1.0 if inc == 0.0 else 1.0
+        Vr = np.hypot(d.V * np.cos(d.gamma) + sign * w * r, d.V * np.sin(d.gamma))
+        q = h.qdot_inertial * (Vr / d.V) ** 3  # (29): qdot ~ sqrt(rho) V^3
+        closed = f"{q.max():.3f}"
+    f = fly(d, ClosedLoop(), settings=TruthSettings(model="full"))
+    # the second way: the model's own peak times f (drag matched, qdot_true = qdot_model f;
+    # for the inertial design f is not in its model: (V_rel/V)^3 instead)
+    two = h.peak_inertial_w_cm2 * (f2 if rotating else f2 ** 1.5)
+    print(f"| {label} | {'rotating' if rotating else 'inertial'} | {f2:.4f} | "
+          f"{h.peak_inertial_w_cm2:.3f} | {h.peak_relative_w_cm2:.3f} | {two:.3f} | "
+          f"{closed} | {f.peak_qdot_w_cm2:.3f} ({f.outcome}) | "
+          f"{f.peak_qdot_w_cm2 / h.peak_relative_w_cm2:.4f} |", flush=True)
+    return {**h.as_dict(), "rotating": rotating, "factor": f2, "second_way_w_cm2": two,
+            "equatorial_closed_form_w_cm2": closed,
+            "nominal_flight_peak_w_cm2": f.peak_qdot_w_cm2,
+            "nominal_flight_outcome": f.outcome}
 
 
 def _ci(d, scale=1.0):
@@ -421,6 +438,8 @@ def main(argv=None) -> int:
     ro.add_argument("--cl-trim", type=float, default=1.0)
     ro.add_argument("--nav", choices=("perfect", "errors"), default="perfect",
                     help="navigation errors (errors: the CLI's default sigmas)")
+    ro.add_argument("--heating-limit", type=float, default=None,
+                    help="the closed loop's heat-rate limiter (ClosedLoop(heating_limit=...))")
     he = sub.add_parser("heating", help="the design's peak heating in the Earth-relative flow")
     for p in (u, m, st, b, t, ro, he):
         p.add_argument("--json", metavar="FILE", default=None, help="also write the figures")

@@ -259,7 +259,7 @@ def test_closed_loop_hits_the_inertial_exit_in_any_orbit_plane(report_problem, i
 
     p = report_problem.replace(orbits=Orbits(inclination_rad=math.radians(inclination_deg),
                                              entry_latitude_rad=math.radians(latitude_deg)))
-    d = design(p)
+    d = design(p, rotating=True)  # the design the CLI flies in the full truth
     assert d.summary["final_altitude_km"] == pytest.approx(723.37, abs=0.01)
     assert d.delta_v2_km_s == pytest.approx(0.168556, abs=1e-6)
     f = fly(d, ClosedLoop(), NOMINAL, settings=TruthSettings(model="full"))
@@ -282,12 +282,96 @@ def test_closed_loop_hits_the_inertial_exit_in_any_orbit_plane(report_problem, i
     assert abs(f.exit_inclination_deg - inclination_deg) < (1e-9 if latitude_deg == 0.0
                                                             and inclination_deg in (0.0, 180.0)
                                                             else 1.0)
-    # the design's heating as the vehicle sees it, cross-checked by the nominal flight: close
-    # (measured 1.045, 0.961, 1.027 x: the loop flies a little deeper where the Earth-relative
-    # flow is slower, shallower where it is faster) and within the 1.1 x criterion
+    # the rotating design's heating as the vehicle sees it, cross-checked by the nominal
+    # flight: measured 0.990, 1.009, 0.994 x (the inertial design's: 1.045, 0.961, 1.027 x --
+    # the loop re-planned at the drag-fitted factor (V_rel/V)^2 from its first update and flew
+    # deeper where the relative flow is slower, shallower where it is faster)
     h = design_heating(d)
-    assert abs(f.peak_qdot_w_cm2 / h.peak_relative_w_cm2 - 1.0) < 0.06
-    assert f.peak_qdot_w_cm2 <= 1.1 * h.peak_relative_w_cm2
+    assert abs(f.peak_qdot_w_cm2 / h.peak_relative_w_cm2 - 1.0) < 0.015
+    # the nominal flight's drag-fitted density factor reads ~1: the design's model already
+    # carries the relative flow's dynamic pressure (the inertial design's read 0.907 prograde)
+    assert all(abs(u.density_factor - 1.0) < 0.03 for u in f.updates[1:8])
+
+
+def test_rotating_design_predicts_its_heating_two_ways(report_problem):
+    """Issue 10, the heating reference: the rotating design (the energy model with the relative
+    flow's dynamic-pressure factor f = (V_rel/V)^2 in its density) predicts its peak as the
+    vehicle sees it two independent ways -- its pass put on the orbit plane's great circle,
+    converted to the Earth-relative frame (frames.py) and put into (29) with the truth's
+    atmosphere (``design_heating``), and the model's own peak (density f rho, inertial V) times
+    f at that point (drag matched: rho_true V_rel^2 = f rho V^2, so qdot_true = qdot_model f).
+    At rotation 0 the rotating design is the design, bit for bit."""
+    from aeroassist.guidance.design import rotating_model
+
+    d = design(report_problem, rotating=True)  # equatorial prograde
+    f = d.meta["rotation_factor"]
+    assert f == pytest.approx(0.8954, abs=1e-4)  # regression value (bench_guidance.py heating)
+    assert d.meta["rotation_factor_own_pass"] == pytest.approx(f, rel=1e-3)  # the fixed point
+    m = rotating_model(report_problem, f)
+    assert d.model.atmosphere.density_bias == m.atmosphere.density_bias == f
+    assert d.model.cost == m.cost and m.cost.c2bar == pytest.approx(1.0 / f ** 2, rel=1e-15)
+    assert d.problem == report_problem  # the truth's problem is not changed
+    h = design_heating(d)
+    i = int(np.argmax(h.qdot_relative))
+    model_peak = float(np.max(h.qdot_inertial)) * math.sqrt(f)  # the model's density is f rho
+    assert model_peak == pytest.approx(d.summary["peak_qdot_w_cm2"], rel=1e-5)
+    two = d.summary["peak_qdot_w_cm2"] * (h.V_relative[i] / h.V[i]) ** 2
+    assert two == pytest.approx(h.peak_relative_w_cm2, rel=5e-4)  # measured 1.5e-4
+    # the report's world: no rotation, the same design
+    still = report_problem.replace(earth=dataclasses.replace(report_problem.earth,
+                                                             rotation_rad_s=0.0))
+    assert design(still, rotating=True).fingerprint == design(still).fingerprint
+
+
+def test_heat_rate_limiter_holds_a_dispersed_flight_under_the_limit(report_problem):
+    """Issue 10: a dispersed flight (seed 7, sample 16, navigation errors, equatorial
+    prograde) whose unlimited closed loop peaks over 1.1 x the design's peak as the vehicle sees
+    it (measured 1.102 x) flies under it with ``heating_limit=1.1`` (measured 1.036 x, cap
+    1.1 x 0.92), to the same exit.  The peaks are measured two ways: the flight's own figure
+    and (29) recomputed here from the trajectory with the truth's atmosphere and the
+    Earth-relative speed."""
+    from aeroassist.guidance.navigation import NavigationModel
+
+    d = design(report_problem, rotating=True)
+    ref = design_heating(d).peak_relative_w_cm2
+    disp = DispersionModel(nav=NavigationModel()).sample_index(7, 16)
+    tp = truth_problem(report_problem, disp)
+    settings = TruthSettings(model="full")
+    peaks = {}
+    for lim in (None, 1.1):
+        fl = fly(d, ClosedLoop(heating_limit=lim), disp, settings=settings)
+        assert fl.outcome == "exit" and fl.failed_updates == 0
+        assert abs(fl.delta_v2_error_km_s) < 5e-3
+        tr = fl.trajectory
+        q = tp.heating.rate(tp.atmosphere.density(np.asarray(tr["altitude_km"])),
+                            np.asarray(tr["V_relative"]))
+        assert float(np.max(q)) == pytest.approx(fl.peak_qdot_w_cm2, rel=2e-3)
+        peaks[lim] = fl.peak_qdot_w_cm2 / ref
+    assert peaks[None] > 1.1 > 1.05 > peaks[1.1]
+
+
+def test_low_density_flight_exits_with_the_rotating_design(report_problem):
+    """Issue 10: seed 1 sample 166 (density bias 0.72) skipped out prograde with the inertial
+    design: the estimator read the low density times (V_rel/V)^2 = 0.9 as 0.47-0.51 and every
+    re-plan failed from the first on.  With the rotating design the factor reads the bias and
+    the flight exits (measured: 0 failed re-plans of 83, dV2 error 3.4 m/s)."""
+    from aeroassist.guidance.navigation import NavigationModel
+
+    d = design(report_problem, rotating=True)
+    disp = DispersionModel(nav=NavigationModel()).sample_index(1, 166)
+    assert disp.density_bias < 0.75
+    fl = fly(d, ClosedLoop(), disp, settings=TruthSettings(model="full"))
+    assert fl.outcome == "exit"
+    assert fl.failed_updates <= 2 and abs(fl.delta_v2_error_km_s) < 10e-3
+
+
+def test_closed_loop_rejects_bad_heating_limits():
+    with pytest.raises(ValueError, match="heating_limit"):
+        ClosedLoop(heating_limit=0.1)
+    with pytest.raises(ValueError, match="heating_limit"):
+        ClosedLoop(heating_limit=1.1, replanner="fast")
+    with pytest.raises(ValueError, match="heating_margin"):
+        ClosedLoop(heating_margin=0.6)
 
 
 def test_design_samples_the_optimum_densely(report_problem):
@@ -533,6 +617,9 @@ def test_guide_full_model_prints_both_frames(capsys, des):
     assert abs(ei["apogee_altitude_km"] - data["nominal_apogee_altitude_km"]) < 1.0
     assert abs(data["delta_v2_error_km_s"]) < 0.5e-3
     assert data["exit_relative"]["frame"] == "relative"
+    # the design's peak as the vehicle sees it (prograde: the slower relative flow), labelled
+    assert data["nominal_peak_qdot_frame"] == "earth-relative"
+    assert data["nominal_peak_qdot_w_cm2"] < 0.92 * data["nominal_peak_qdot_inertial_w_cm2"]
 
 
 def test_guide_replays_a_monte_carlo_sample(capsys, des):
@@ -548,8 +635,11 @@ def test_guide_replays_a_monte_carlo_sample(capsys, des):
 def test_guidance_commands_report_user_errors(capsys):
     assert main(["guide", "--law", "sideways"]) == 2
     assert main(["montecarlo", "--law", "open-loop", "--samples", "0"]) == 2
+    assert main(["guide", "--law", "open-loop", "--heating-limit", "1.1"]) == 2
+    assert main(["guide", "--law", "closed-loop", "--heating-limit", "0.1"]) == 2
     err = capsys.readouterr().err
-    assert err.count("aeroassist: error:") == 2 and "Traceback" not in err
+    assert err.count("aeroassist: error:") == 4 and "Traceback" not in err
+    assert "--heating-limit 0.1: must be in [0.5, 10]" in err
 
 
 def test_nominal_delta_v2_is_the_orbit_one(des, report_problem):

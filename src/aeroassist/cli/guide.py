@@ -120,8 +120,6 @@ def _bank_control(args: argparse.Namespace):
 def _guidance_law(args: argparse.Namespace):
     from ..guidance import law_from_name
 
-    if args.law == "open-loop":
-        return law_from_name("open-loop")
     if args.heating_limit is not None:
         if args.law != "closed-loop":
             raise UserError("--heating-limit: only with --law closed-loop")
@@ -129,6 +127,8 @@ def _guidance_law(args: argparse.Namespace):
             raise UserError(f"--heating-limit {args.heating_limit:g}: must be in [0.5, 10]")
         return law_from_name(args.law, update_interval_s=args.update_interval,
                              heating_limit=args.heating_limit)
+    if args.law == "open-loop":
+        return law_from_name("open-loop")
     return law_from_name(args.law, update_interval_s=args.update_interval)
 
 
