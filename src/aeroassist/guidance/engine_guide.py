@@ -109,15 +109,16 @@ class HeatRateLimiter:
         self.S_bar = problem.vehicle.S_bar_km2_kg
         self.rE = problem.earth.radius_km
         self._heating = problem.heating
-        # log rho(h) of the planning model on a 20 m grid (interpolated: the limiter runs in
-        # every control evaluation of the integrator)
-        self._h = np.linspace(0.0, problem.top_radius_km - self.rE, 8001)
-        self._lrho = np.log(np.asarray(problem.atmosphere.density(self._h), float))
+        self._dh = (problem.top_radius_km - self.rE) / 8000.0  # 16 m
+        self._lrho = np.log(np.asarray(problem.atmosphere.density(
+            self._dh * np.arange(8001)), float)).tolist()
         h = design_heating(design)
-        if design.model is None:  # the design's own world: no conversion
-            self._e, self._f = design.e[[0, -1]], np.ones(2)
-        else:
-            self._e, self._f = design.e, (h.V_relative / h.V) ** 2
+        # f(e) on a uniform energy grid and log rho(h) on a uniform altitude grid, interpolated
+        # by hand: the limiter runs in every control evaluation of the integrator
+        self._e0, self._de = float(design.e[0]), float(design.e[-1] - design.e[0]) / 1000.0
+        grid = self._e0 + self._de * np.arange(1001)
+        self._f = (np.ones(1001) if design.model is None  # the design's own world
+                   else np.interp(grid, design.e, (h.V_relative / h.V) ** 2)).tolist()
         # the local density scale height at the design's heating peak (the limiter's H)
         i = int(np.argmax(h.qdot_relative))
         hp = float(problem.earth.mu_km3_s2 / (design.e[i] + 0.5 * design.V[i] ** 2)
@@ -129,9 +130,8 @@ class HeatRateLimiter:
     def heat_rate(self, r: float, V: float, k: float) -> tuple[float, float]:
         """(estimated heating rate of the truth, W/cm^2; the model's density, kg/km^3) at the
         inertial (r, V) and density factor k."""
-        rho = math.exp(float(np.interp(r - self.rE, self._h, self._lrho)))
-        e = self.mu / r - 0.5 * V * V
-        f = float(np.interp(e, self._e, self._f))
+        rho = math.exp(_lerp(self._lrho, (r - self.rE) / self._dh))
+        f = _lerp(self._f, (self.mu / r - 0.5 * V * V - self._e0) / self._de)
         return float(self._heating.rate(k * rho, V)) * f, rho
 
     def command(self, r: float, V: float, gamma: float, k: float, cl_plan: float) -> float:
@@ -145,6 +145,18 @@ class HeatRateLimiter:
             + (self.mu / (r * r) - V * V / r) * math.cos(gamma)
         cl = lm / (0.5 * k * rho * V * V * self.S_bar)
         return max(cl_plan, cl)
+
+
+def _lerp(values: list, x: float) -> float:
+    """values at the fractional index x (linear; the end values outside)."""
+    n = len(values) - 1
+    if x <= 0.0:
+        return values[0]
+    if x >= n:
+        return values[n]
+    i = int(x)
+    w = x - i
+    return values[i] + w * (values[i + 1] - values[i])
 
 
 def heat_rate_limiter(design, limit: float, margin: float) -> HeatRateLimiter:
@@ -174,7 +186,7 @@ class EngineClosedLoopGuide(Guide):
         self._opts = dataclasses.replace(DESIGN_OPTS, max_iter=law.max_iter)
         self._fn = point_function(ctx.problem)
         self._modes = ("exact", "penalty")
-        self._P = np.zeros(law.density_terms)
+        self._Pl = [0.0] * law.density_terms
         self._limiter = None if law.heating_limit is None else heat_rate_limiter(
             ctx.design, law.heating_limit, law.heating_margin)
         self.limited = 0  # control evaluations where the limiter's C_L was flown
@@ -195,7 +207,8 @@ class EngineClosedLoopGuide(Guide):
         if e >= problem.e2 or self._t[-1] - np.interp(e, self._e, self._t) \
                 < self.law.min_time_to_go_s:
             return
-        P = self._P = self._est.params(t)
+        P = self._est.params(t)
+        self._Pl = [float(p) for p in P]
         h = r - self.ctx.rE
         k = float(self._est.factor(P, h))
         started = time.perf_counter()
@@ -232,7 +245,9 @@ class EngineClosedLoopGuide(Guide):
             cl = float(np.interp(e, self._e, self._cl))
             if self._limiter is None:
                 return cl
-            k = float(self._est.factor(self._P, x[0] - self.ctx.rE))
+            # the estimator's factor k(h) (DensityEstimator.factor, inline)
+            xi = (x[0] - self.ctx.rE - self._est.h_ref) / self._est.h_scale
+            k = math.exp(sum(p * xi ** j for j, p in enumerate(self._Pl)))
             c = self._limiter.command(x[0], x[1], x[2], k, cl)
             self.limited += c > cl
             return c
