@@ -16,6 +16,13 @@ The engine's model takes the density as a factor of the design atmosphere: the r
 estimator's factor at the current altitude (the fitted altitude gradient is not carried into the
 plan); the exit conditions (28) are imposed exactly or, when that fails, as the fast
 re-planner's stiff penalty (the mode that worked is tried first next time).
+
+With ``ClosedLoop(heating_limit=...)`` the C_L flown between re-plans goes through the
+:class:`HeatRateLimiter` (a path constraint flown as feedback; the plan's cost weights do not
+move its peak).  Its cost is per control evaluation, not per update (~10 microseconds, no
+solve).  On 80 dispersed prograde flights (seed 7, navigation errors; the cap 1.1 x 0.92 =
+1.012 x the design's peak) it changed the peak of 52 (max 1.102 -> 1.088 x; the one over 1.1 x,
+1.102 -> 1.034 x) and the dV2 error by 0.03 +- 0.15 m/s (max 0.87; rms 3.17 -> 3.16 m/s).
 """
 
 from __future__ import annotations
