@@ -192,7 +192,10 @@ class ClosedLoop:
         vehicle sees it (:func:`~aeroassist.guidance.truth.design_heating`), less
         ``heating_margin`` (a fraction of the limit): the heat-rate limiter of
         :mod:`aeroassist.guidance.engine_guide` raises C_L above the plan's when the estimated
-        heating rate would cross the cap.  None (the default): the plan alone.  Engine only.
+        heating rate would cross the cap.  None (the default): the plan alone.  Engine only,
+        with ``between="schedule"`` (the co-state feedback is flown unlimited).  The estimate
+        assumes the design's world: a rotating design (``design(..., rotating=True)``) for the
+        full truth, a non-rotating one for the planar truth.
     heating_margin : float
         The limiter's cap is ``heating_limit (1 - heating_margin)`` times the design's peak (the
         margin covers the estimate's error: the drag-fitted density and the navigation).
