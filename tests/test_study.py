@@ -73,8 +73,12 @@ def reduced(tmp_path_factory):
     stdout = io.StringIO()
     import contextlib
 
+    from aeroassist.solvers import nlp
     from aeroassist.solvers.nlp import BlockNLP
 
+    # the interval derivatives are cached per process: start from an empty cache so the count
+    # does not depend on which tests ran before (in the whole suite the direct tests fill it)
+    nlp._INTERVAL_CACHE.clear()
     before = (BlockNLP.assembled, BlockNLP.derived)
     with contextlib.redirect_stdout(stdout):
         status = main(["study", "--groups", "unbounded", "--c2", "1", "--coarse",
