@@ -73,6 +73,7 @@ import numpy as np
 
 from .._validate import in_range
 from ..config import C_L_TRIM_RANGE, DEFAULT_C_L_TRIM, DEFAULT_PLAN_K_FRACTION
+from .npc import PredictorCorrector
 
 #: Names of the controls (``--control``).
 CONTROLS = ("lift", "bank")
@@ -118,6 +119,7 @@ class BankControl:
     lateral_interval_s: float = 1.0
     vertical: str = "lift"
     plan_K_fraction: float = DEFAULT_PLAN_K_FRACTION
+    corrector: PredictorCorrector = PredictorCorrector()
     name: ClassVar[str] = "bank"
 
     def __post_init__(self) -> None:
@@ -185,6 +187,20 @@ class BankControl:
         return design(self.plan_problem(problem), table_biases=table_biases,
                       direct_fallback=table_biases is None)
 
+    def guide(self, design, law):
+        """The guide of one flight: with the closed loop the predictor-corrector on the
+        design's bang-bang structure (:class:`~aeroassist.guidance.npc.
+        BankPredictorCorrectorGuide`, which sees the navigated *inertial* r, V, gamma and
+        targets the design's inertial exit); any other law flies its own guide, whose C_L is
+        the vertical lift."""
+        if law.name == "closed-loop":
+            from .npc import BankPredictorCorrectorGuide
+
+            return BankPredictorCorrectorGuide(design, law, self)
+        from .laws import context
+
+        return law.guide(context(design, law))
+
     def corridor_rad(self, e: float, e1: float, e2: float) -> float:
         """Half-width of the lateral corridor at energy ``e``, rad (module docstring)."""
         s = min(1.0, max(0.0, (e2 - e) / (e2 - e1)))
@@ -206,10 +222,14 @@ class BankControl:
         return math.acos(max(-1.0, min(1.0, c)))
 
     def bank_acceleration(self, sigma: float, sigma_dot: float, sigma_cmd: float) -> float:
-        """sigma_ddot (rad/s^2) of the rate-and-acceleration-limited bank loop."""
+        """sigma_ddot (rad/s^2) of the rate-and-acceleration-limited bank loop towards
+        ``sigma_cmd`` the short way round (sigma is not wrapped: the truth's state is
+        continuous; its cos and sin are what the equations see)."""
         rate = math.radians(self.max_rate_deg_s)
         acc = math.radians(self.max_accel_deg_s2)
-        err = sigma_cmd - sigma
+        # the short way round (a reversal of a lift-down bank rolls through 180 deg, not
+        # through lift-up): the error wrapped into [-pi, pi)
+        err = (sigma_cmd - sigma + math.pi) % (2.0 * math.pi) - math.pi
         a = abs(err)
         rate_cmd = math.copysign(min(rate, math.sqrt(2.0 * acc * a), a / self.tau_s), err)
         return max(-acc, min(acc, (rate_cmd - sigma_dot) / self.tau_s))
@@ -228,6 +248,7 @@ class BankControl:
             "lateral_interval_s": self.lateral_interval_s,
             "vertical": self.vertical,
             "plan_K_fraction": self.plan_K_fraction,
+            "corrector": self.corrector.describe(),
         }
 
 

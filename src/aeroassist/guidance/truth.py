@@ -388,7 +388,9 @@ def fly(design: GuidanceDesign, law, dispersion: Dispersion = NOMINAL, *,
     truth = truth_problem(problem, dispersion)
     eqs = truth_equations(problem)
     p_truth = eqs.parameters(truth)
-    guide = law.guide(context(design, law))
+    # bank control's closed loop is its predictor-corrector (guidance/npc.py, BankControl.guide)
+    guide = (law.guide(context(design, law)) if settings.control is None
+             else settings.control.guide(design, law))
     nav_err = dispersion.nav
     imperfect = not nav_err.is_perfect
     noise = nav_err.noise()
@@ -512,6 +514,8 @@ def fly(design: GuidanceDesign, law, dispersion: Dispersion = NOMINAL, *,
             xn = guidance_state(x[:, None], t)[:, 0]
             logic.check(t, guide.energy(xn[0], xn[1]), epsilon(x, t))
         if t >= next_update - 1e-9 and t < settings.t_max_s:
+            if bank is not None:  # the guidance knows its own bank angle and rate
+                guide.bank_state = (float(x[6]), float(x[7]))
             guide.update(t, *guidance_state(x[:, None], t)[:, 0])
             next_update = t + dt_update
     t_all = np.concatenate(T)
@@ -563,8 +567,8 @@ def fly(design: GuidanceDesign, law, dispersion: Dispersion = NOMINAL, *,
     if not planar:
         traj["V_relative"], traj["gamma_relative"] = aero[1][keep], aero[2][keep]
     if bank is not None:
-        traj["bank_deg"], traj["bank_rate_deg_s"] = np.degrees(sb[0][keep]), np.degrees(
-            sb[1][keep])
+        traj["bank_deg"], traj["bank_rate_deg_s"] = (  # the angle wrapped into [-180, 180)
+            (np.degrees(sb[0][keep]) + 180.0) % 360.0 - 180.0, np.degrees(sb[1][keep]))
     return FlightResult(
         law=law.name, dispersion=dispersion, outcome=outcome, flight_time_s=t,
         exit_altitude_km=float(h[-1]), exit_V_km_s=V, exit_gamma_rad=g,
