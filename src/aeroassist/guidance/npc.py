@@ -85,8 +85,10 @@ class PredictorCorrector:
     max_iter, max_iter_first : int
         Corrector iterations per update and at the first update (from the design's switches),
         1..200.
-    tol_V_km_s, tol_gamma_rad, tol_apogee_km : float
-        Convergence tolerances of the predicted exit speed, angle and (last phase) apogee.
+    tol_V_km_s, tol_gamma_rad : float
+        Convergence tolerances of the predicted exit speed and flight-path angle.
+    tol_apogee_km, tol_delta_v2_km_s : float
+        Scales of the last phase's apogee and ΔV2 errors (its least squares).
     min_time_to_go_s : float
         No update when the plan has less than this to the exit, s.
     t_max_s : float
@@ -96,11 +98,12 @@ class PredictorCorrector:
     dt_s: float = 1.0
     reserve: float = 0.8
     update_interval_s: float = 2.0
-    max_iter: int = 20
+    max_iter: int = 30
     max_iter_first: int = 60
     tol_V_km_s: float = 1e-5
     tol_gamma_rad: float = 1e-6
-    tol_apogee_km: float = 0.01
+    tol_apogee_km: float = 0.02
+    tol_delta_v2_km_s: float = 1e-5
     min_time_to_go_s: float = 5.0
     t_max_s: float = 2000.0
 
@@ -113,7 +116,8 @@ class PredictorCorrector:
             v = getattr(self, name)
             if int(v) != v or not 1 <= v <= 200:
                 raise ValueError(f"npc {name} = {v!r}: must be an integer in 1..200")
-        for name in ("tol_V_km_s", "tol_gamma_rad", "tol_apogee_km", "min_time_to_go_s",
+        for name in ("tol_V_km_s", "tol_gamma_rad", "tol_apogee_km", "tol_delta_v2_km_s",
+                     "min_time_to_go_s",
                      "t_max_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"npc {name} = {getattr(self, name)!r}: must be > 0")
@@ -395,6 +399,7 @@ def correct(pred: Predictor, opts: PredictorCorrector, t0, x0, levels, switches,
     k = sum(1 for e in switches if e <= e0)
     V2, g2, ra2 = target
     e2 = pred.mu / pred.r_top - 0.5 * V2 * V2  # the exit energy of the target
+    dv22 = circularization_impulse(pred.mu, pred.r_top, V2, g2)
     # the unknowns: ("s", j) the switch energy j, ("u", j) the level of phase j
     unknowns = [("s", j) for j in range(k, n)] + [("u", j) for j in range(max(k, 1), n + 1)]
     scale = np.array([0.1 if kind == "s" else 0.05 for kind, _ in unknowns])
@@ -419,8 +424,9 @@ def correct(pred: Predictor, opts: PredictorCorrector, t0, x0, levels, switches,
             if kind == "s":
                 lo[i] = e0 if j == k else sw[j - 1]
                 hi[i] = e2 if j == n - 1 else sw[j + 1]
-            else:
-                lo[i], hi[i] = -bound, bound
+            else:  # the current phase may use the bound, a later one keeps the reserve
+                b = bound if j == k else opts.reserve * bound
+                lo[i], hi[i] = -b, b
         return lo, hi
 
     def project(theta):
@@ -438,8 +444,9 @@ def correct(pred: Predictor, opts: PredictorCorrector, t0, x0, levels, switches,
         if two:
             F = np.array([(ex["V"] - V2) / opts.tol_V_km_s,
                           (ex["gamma"] - g2) / opts.tol_gamma_rad])
-        else:
-            F = np.array([(ex["apogee_km"] - ra2) / opts.tol_apogee_km])
+        else:  # the last phase: its level, least squares on the apogee and ΔV2
+            F = np.array([(ex["apogee_km"] - ra2) / opts.tol_apogee_km,
+                          (ex["delta_v2"] - dv22) / opts.tol_delta_v2_km_s])
         if not np.all(np.isfinite(F)):
             return None, ex
         return F, ex
@@ -473,81 +480,144 @@ def correct(pred: Predictor, opts: PredictorCorrector, t0, x0, levels, switches,
                           MESSAGES[Status.INTEGRATION_FAILED] + " (the predicted pass from "
                           "the last plan does not exit)", 0, math.inf,
                           pred.evaluations - ev0, ex)
-    lam = 1e-3
-    status = Status.MAX_ITERATIONS
-    nit = 0
-    iters = opts.max_iter if max_iter is None else max_iter
-    while True:
-        if np.max(np.abs(F)) < 1.0:
-            status = Status.SUCCESS
-            break
-        if nit >= iters:
-            break
-        nit += 1
-        J = np.empty((F.size, theta.size))  # per scaled unknown
-        lo, hi = limits(theta)
-        bad = False
-        for i in range(theta.size):
-            h = fd * scale[i]
-            if theta[i] + h > hi[i]:
-                h = -h  # at an upper bound: difference backwards
-            th = theta.copy()
-            th[i] += h
-            Fi, _ = residual(th)
-            if Fi is None:  # that side does not exit: difference the other way
-                h = -h
-                th[i] = theta[i] + h
+    def newton(theta, F, ex, iters):
+        """Gauss-Newton from ``theta``: (theta, F, exit, status, iterations, least squares)."""
+        lam = 1e-3
+        least_squares = False
+        status = Status.MAX_ITERATIONS
+        nit = 0
+        while True:
+            if np.max(np.abs(F)) < 1.0:
+                status = Status.SUCCESS
+                break
+            if nit >= iters:
+                break
+            nit += 1
+            J = np.empty((F.size, theta.size))  # per scaled unknown
+            lo, hi = limits(theta)
+            bad = False
+            for i in range(theta.size):
+                h = fd * scale[i]
+                if theta[i] + h > hi[i]:
+                    h = -h  # at an upper bound: difference backwards
+                th = theta.copy()
+                th[i] += h
                 Fi, _ = residual(th)
-            if Fi is None:
-                bad = True
-                break
-            J[:, i] = (Fi - F) / h * scale[i]
-        if bad:
-            status = Status.INTEGRATION_FAILED
-            break
-        # minimum-norm Gauss-Newton step; unknowns held at a bound the step pushes out of
-        held = np.zeros(theta.size, bool)
-        d = np.zeros(theta.size)
-        for _ in range(theta.size):
-            free = ~held
-            d[:] = 0.0
-            if free.any():
-                d[free] = np.linalg.lstsq(J[:, free], -F, rcond=1e-12)[0]
-            tol = 1e-12 * scale
-            out = ~held & (((theta - lo) < tol) & (d < 0) | ((hi - theta) < tol) & (d > 0))
-            if not out.any():
-                break
-            held |= out
-        improved = False
-        alpha = 1.0
-        if np.all(np.isfinite(d)) and np.any(d != 0):
-            for _ in range(10):
-                trial = project(theta + alpha * d * scale)
-                Ft, ext = residual(trial)
-                if Ft is not None and np.linalg.norm(Ft) < (1.0 - 1e-4 * alpha) * \
-                        np.linalg.norm(F):
-                    theta, F, ex = trial, Ft, ext
-                    improved = True
+                if Fi is None:  # that side does not exit: difference the other way
+                    h = -h
+                    th[i] = theta[i] + h
+                    Fi, _ = residual(th)
+                if Fi is None:
+                    bad = True
                     break
-                alpha *= 0.5
-        if not improved:  # Levenberg-Marquardt: a shorter step nearer the gradient's
-            g, A = J.T @ F, J.T @ J
-            for _ in range(10):
-                d = -np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-9), g)
-                trial = project(theta + d * scale)
-                Ft, ext = residual(trial)
-                if Ft is not None and np.linalg.norm(Ft) < np.linalg.norm(F):
-                    theta, F, ex = trial, Ft, ext
-                    lam = max(lam / 10.0, 1e-9)
-                    improved = True
+                J[:, i] = (Fi - F) / h * scale[i]
+            if bad:
+                status = Status.INTEGRATION_FAILED
+                break
+            # minimum-norm Gauss-Newton step; unknowns held at a bound the step pushes out of
+            held = np.zeros(theta.size, bool)
+            d = np.zeros(theta.size)
+            for _ in range(theta.size):
+                free = ~held
+                d[:] = 0.0
+                if free.any():
+                    d[free] = np.linalg.lstsq(J[:, free], -F, rcond=1e-12)[0]
+                tol = 1e-12 * scale
+                out = ~held & (((theta - lo) < tol) & (d < 0) | ((hi - theta) < tol) & (d > 0))
+                if not out.any():
                     break
-                lam *= 10.0
-        if not improved:
-            status = Status.LINE_SEARCH_FAILED
-            break
+                held |= out
+            grad = J.T @ F
+            if not two and (abs(d[0]) < 1e-5 or np.linalg.norm(grad)
+                            < 1e-4 * np.linalg.norm(J) * np.linalg.norm(F)):
+                # the last phase's least-squares optimum (one level, two exit conditions): the
+                # closest exit it can reach
+                status = Status.SUCCESS
+                least_squares = True
+                break
+            improved = False
+            alpha = 1.0
+            if np.all(np.isfinite(d)) and np.any(d != 0):
+                for _ in range(10):
+                    trial = project(theta + alpha * d * scale)
+                    Ft, ext = residual(trial)
+                    if Ft is not None and np.linalg.norm(Ft) < (1.0 - 1e-4 * alpha) * \
+                            np.linalg.norm(F):
+                        theta, F, ex = trial, Ft, ext
+                        improved = True
+                        break
+                    alpha *= 0.5
+            if not improved:  # Levenberg-Marquardt: a shorter step nearer the gradient's
+                g, A = J.T @ F, J.T @ J
+                for _ in range(10):
+                    d = -np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-9), g)
+                    trial = project(theta + d * scale)
+                    Ft, ext = residual(trial)
+                    if Ft is not None and np.linalg.norm(Ft) < np.linalg.norm(F):
+                        theta, F, ex = trial, Ft, ext
+                        lam = max(lam / 10.0, 1e-9)
+                        improved = True
+                        break
+                    lam *= 10.0
+            if not improved:
+                if not two and np.linalg.norm(grad) < 1e-2 * np.linalg.norm(J) * np.linalg.norm(F):
+                    status, least_squares = Status.SUCCESS, True  # no step reduces it: optimum
+                    break
+                status = Status.LINE_SEARCH_FAILED
+                break
+        return theta, F, ex, status, nit, least_squares
+
+    def bracket(theta):
+        """Bisection of the primary unknown (the current phase's level, or the next switch in
+        the first phase) on the sign of the predicted exit speed error (no exit counts as too
+        slow), the others held: a start for Newton when it fails from the plan."""
+        i = next((m for m, (kind, j) in enumerate(unknowns) if kind == "u" and j == k), 0)
+        lo_b, hi_b = limits(theta)
+        a_, b_ = lo_b[i], hi_b[i]
+
+        def speed_error(v):
+            th = theta.copy()
+            th[i] = v
+            th = project(th)
+            Fv, exv = residual(th)
+            if exv is None:
+                return -math.inf, th, Fv, exv
+            return exv["V"] - V2, th, Fv, exv
+
+        fa, fb = speed_error(a_)[0], speed_error(b_)[0]
+        if not (fa < 0.0 < fb):
+            return None
+        best = None
+        for _ in range(30):
+            m = 0.5 * (a_ + b_)
+            fm, th, Fm, exm = speed_error(m)
+            if Fm is not None:
+                best = (th, Fm, exm)
+            if fm < 0.0:
+                a_ = m
+            else:
+                b_ = m
+            if abs(fm) < 10.0 * opts.tol_V_km_s:
+                break
+        return best
+
+    iters = opts.max_iter if max_iter is None else max_iter
+    theta, F, ex, status, nit, least_squares = newton(theta, F, ex, iters)
+    if status != Status.SUCCESS:
+        start = bracket(project([switches[j] if kind == "s" else levels[j]
+                                 for kind, j in unknowns]))
+        if start is not None:
+            t2, F2, ex2, st2, nit2, ls2 = newton(*start, iters)
+            nit += nit2
+            if st2 == Status.SUCCESS or np.linalg.norm(F2) < np.linalg.norm(F):
+                theta, F, ex, status, least_squares = t2, F2, ex2, st2, ls2
     sw, lv = unpack(theta)
     res = float(np.max(np.abs(F)))
-    msg = MESSAGES[status]
+    msg = ("converged: the predicted exit meets the tolerances" if status == Status.SUCCESS
+           else MESSAGES[status])
+    if least_squares:
+        msg = ("converged: the last phase's level at its least-squares optimum of the "
+               f"predicted apogee and ΔV2 errors (scaled {res:.3g})")
     if status != Status.SUCCESS:
         msg += (f" (predictor-corrector, {nit} iterations, scaled exit error {res:.3g})")
     return Correction(tuple(sw), tuple(lv), status, msg, nit, res, pred.evaluations - ev0, ex)
@@ -590,7 +660,6 @@ class BankPredictorCorrectorGuide(Guide):
         self.t_exit = float(design.t[-1])
         self.last: Correction | None = None
         self._guess = (self.levels, self.switches)
-        self._guess_residual = math.inf
         #: (sigma, sigma_dot) of the vehicle at the update, rad, rad/s (set by the truth: the
         #: guidance knows its own attitude); None at entry
         self.bank_state: tuple[float, float] | None = None
@@ -627,11 +696,7 @@ class BankPredictorCorrectorGuide(Guide):
         if c.converged:
             self.switches, self.levels, self.last = c.switches, c.levels, c
             self.t_exit = float(c.exit["t"])
-        # the next update starts from this one's last iterate when it got closer than the plan
-        # flown (a failed update changes nothing that is flown)
-        if c.converged or (c.exit is not None and c.residual < self._guess_residual):
-            self._guess = (c.levels, c.switches)
-        self._guess_residual = c.residual if c.exit is not None else self._guess_residual
+            self._guess = (c.levels, c.switches)  # a failed update changes nothing
 
     def start(self, t, r, V, gamma):
         """The first correction, at entry."""
