@@ -98,7 +98,7 @@ class PredictorCorrector:
     dt_s: float = 1.0
     reserve: float = 0.8
     update_interval_s: float = 2.0
-    max_iter: int = 30
+    max_iter: int = 15
     max_iter_first: int = 60
     tol_V_km_s: float = 1e-5
     tol_gamma_rad: float = 1e-6
@@ -163,7 +163,8 @@ class Predictor:
     """The compiled planar predictor of one plan problem (module docstring).
 
     The state is ``x = (r, V, gamma, sigma, sigma_dot)``: the inertial (7)-(9) and the bank
-    angle's magnitude and rate.  The vehicle flies ``C_L_trim`` at ``sigma`` (vertical lift
+    angle and rate in the frame of the command's sign (the command is the magnitude; a reversal
+    in progress starts from the other side).  The vehicle flies ``C_L_trim`` at ``sigma`` (vertical lift
     ``C_L_trim cos sigma``, drag ``C_D_trim``), and ``sigma`` follows the command
     ``arccos(u / C_L_trim)`` of the phase's vertical lift ``u`` through the truth's rate- and
     acceleration-limited loop (:meth:`~aeroassist.guidance.bank.BankControl.bank_acceleration`,
@@ -201,7 +202,8 @@ class Predictor:
                 log_k = log_k + P[j] * xi**j
             lift = C_L_trim * ca.cos(z[3])
             flight = planar_rates(stand_in, z[0], z[1], z[2], lift, ca.exp(log_k))
-            err = sigma_cmd - z[3]  # the bank loop of BankControl.bank_acceleration
+            d = sigma_cmd - z[3]  # the bank loop of BankControl.bank_acceleration
+            err = ca.atan2(ca.sin(d), ca.cos(d))  # the short way round
             mag = ca.fabs(err)
             rate_cmd = ca.sign(err) * ca.fmin(ca.fmin(rate_max, ca.sqrt(2.0 * acc_max * mag)),
                                               mag / tau)
@@ -660,8 +662,9 @@ class BankPredictorCorrectorGuide(Guide):
         self.t_exit = float(design.t[-1])
         self.last: Correction | None = None
         self._guess = (self.levels, self.switches)
-        #: (sigma, sigma_dot) of the vehicle at the update, rad, rad/s (set by the truth: the
-        #: guidance knows its own attitude); None at entry
+        #: (sigma, sigma_dot) of the vehicle at the update times the sign of the current
+        #: command (the reversal logic's), rad, rad/s: set by the truth (the guidance knows its
+        #: own attitude); None at entry
         self.bank_state: tuple[float, float] | None = None
 
     def measure(self, t, r, V, C_L, drag_accel):
@@ -678,10 +681,10 @@ class BankPredictorCorrectorGuide(Guide):
         if self.bank_state is None:  # entering: at the commanded angle, not rolling
             sigma, rate = math.acos(self.control(t, (r, V, gamma)) / self.bank.C_L_trim), 0.0
         else:
+            # in the frame of the current command's sign (the predictor's angle is the
+            # magnitude it commands; a reversal in progress starts on the other side)
             sigma, rate = self.bank_state
             sigma = (sigma + math.pi) % (2.0 * math.pi) - math.pi
-            if sigma < 0.0:  # its magnitude (the vertical lift does not see the sign)
-                sigma, rate = -sigma, -rate
         x0 = (r, V, gamma, sigma, rate)
         c = correct(self.pred, self.opts, t, x0, lv, sw, P, bound=self.bound,
                     target=self.target,

@@ -514,8 +514,8 @@ def fly(design: GuidanceDesign, law, dispersion: Dispersion = NOMINAL, *,
             xn = guidance_state(x[:, None], t)[:, 0]
             logic.check(t, guide.energy(xn[0], xn[1]), epsilon(x, t))
         if t >= next_update - 1e-9 and t < settings.t_max_s:
-            if bank is not None:  # the guidance knows its own bank angle and rate
-                guide.bank_state = (float(x[6]), float(x[7]))
+            if bank is not None:  # the guidance knows its bank angle, rate and reversal sign
+                guide.bank_state = (float(x[6]) * logic.sign, float(x[7]) * logic.sign)
             guide.update(t, *guidance_state(x[:, None], t)[:, 0])
             next_update = t + dt_update
     t_all = np.concatenate(T)
