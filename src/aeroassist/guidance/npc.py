@@ -162,15 +162,15 @@ def structure(design, *, min_fraction: float = 0.01):
 class Predictor:
     """The compiled planar predictor of one plan problem (module docstring).
 
-    The state is ``x = (r, V, gamma, sigma, sigma_dot)``: the inertial (7)-(9) and the bank
-    angle and rate in the frame of the command's sign (the command is the magnitude; a reversal
-    in progress starts from the other side).  The vehicle flies ``C_L_trim`` at ``sigma`` (vertical lift
-    ``C_L_trim cos sigma``, drag ``C_D_trim``), and ``sigma`` follows the command
-    ``arccos(u / C_L_trim)`` of the phase's vertical lift ``u`` through the truth's rate- and
-    acceleration-limited loop (:meth:`~aeroassist.guidance.bank.BankControl.bank_acceleration`,
-    the same law), so a switch costs the time the roll takes.  ``step(x, h, u, P)`` is one RK4
-    step of length ``h`` (s) with density parameters ``P``; ``chunk`` is :data:`CHUNK` of them,
-    returning every state (5, CHUNK).
+    The state is ``x = (r, V, gamma, sigma)``: the inertial (7)-(9) and the bank angle in the
+    frame of the command's sign (the command is a magnitude; a reversal in progress starts from
+    the other side).  The vehicle flies ``C_L_trim`` at ``sigma`` (vertical lift ``C_L_trim cos
+    sigma``, drag ``C_D_trim``), and ``sigma`` rolls towards the command ``arccos(u /
+    C_L_trim)`` of the phase's vertical lift ``u`` at ``rate_max tanh(err / (rate_max
+    tau_p))`` (a smooth model of the truth's rate- and acceleration-limited loop, so a switch
+    costs about the time the roll takes).  ``step(x, h, u, P)`` is one RK4 step of length ``h``
+    (s) with density parameters ``P``; ``chunk`` is :data:`CHUNK` of them, returning every
+    state (4, CHUNK).
     """
 
     def __init__(self, problem, bank, terms: int, h_ref: float = 110.0,
@@ -188,9 +188,11 @@ class Predictor:
         stand_in = SimpleNamespace(earth=problem.earth, atmosphere=problem.atmosphere,
                                    vehicle=veh, heating=problem.heating)
         rate_max = math.radians(bank.max_rate_deg_s)
-        acc_max = math.radians(bank.max_accel_deg_s2)
-        tau = bank.tau_s
-        x = ca.SX.sym("x", 5)
+        # the model's time constant: 1 s puts a 128 deg switch (+-0.45 at trim 0.5) within 1 deg
+        # of its command in 8.7 s, the truth's loop (20 deg/s, 5 deg/s^2) in 9.0 s (measured)
+        tau_p = 1.0
+        self.tau_p = tau_p
+        x = ca.SX.sym("x", 4)
         h, u = ca.SX.sym("h"), ca.SX.sym("u")
         P = ca.SX.sym("P", self.terms)
         sigma_cmd = ca.acos(ca.fmin(ca.fmax(u / C_L_trim, -1.0), 1.0))
@@ -202,13 +204,12 @@ class Predictor:
                 log_k = log_k + P[j] * xi**j
             lift = C_L_trim * ca.cos(z[3])
             flight = planar_rates(stand_in, z[0], z[1], z[2], lift, ca.exp(log_k))
-            d = sigma_cmd - z[3]  # the bank loop of BankControl.bank_acceleration
-            err = ca.atan2(ca.sin(d), ca.cos(d))  # the short way round
-            mag = ca.fabs(err)
-            rate_cmd = ca.sign(err) * ca.fmin(ca.fmin(rate_max, ca.sqrt(2.0 * acc_max * mag)),
-                                              mag / tau)
-            acc = ca.fmin(ca.fmax((rate_cmd - z[4]) / tau, -acc_max), acc_max)
-            return ca.vertcat(*flight, z[4], acc)
+            # the roll: rate-limited and smooth (not the truth's stiff 0.5 s loop, which a
+            # 1 s RK4 step cannot follow and whose kinks would spoil the corrector's
+            # differences): sigma_dot = rate_max tanh(err / (rate_max tau_p)), the short way
+            d = sigma_cmd - z[3]
+            err = ca.atan2(ca.sin(d), ca.cos(d))
+            return ca.vertcat(*flight, rate_max * ca.tanh(err / (rate_max * tau_p)))
 
         def rk4(z):
             k1 = rates(z)
@@ -685,7 +686,8 @@ class BankPredictorCorrectorGuide(Guide):
             # magnitude it commands; a reversal in progress starts on the other side)
             sigma, rate = self.bank_state
             sigma = (sigma + math.pi) % (2.0 * math.pi) - math.pi
-        x0 = (r, V, gamma, sigma, rate)
+        x0 = (r, V, gamma, sigma)
+        del rate  # the model's roll has no rate state
         c = correct(self.pred, self.opts, t, x0, lv, sw, P, bound=self.bound,
                     target=self.target,
                     max_iter=self.opts.max_iter_first if first else self.opts.max_iter)
