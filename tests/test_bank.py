@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import math
 import re
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 from aeroassist import Orbits
 from aeroassist.cli import main
@@ -154,45 +156,150 @@ def test_bank_loop_respects_its_limits_on_a_step_command():
     assert sigma == pytest.approx(cmd, abs=1e-3)
 
 
-#: The lateral channel's flights: trim 1.0 with the vehicle's own polar as the plan
-#: (plan_K_fraction = 1, the previous session's plan, which the closed loop re-plans); the
-#: default trimmed-drag plan does not fly the closed loop yet (see the xfail below).
-LATERAL = BankControl(C_L_trim=1.0, plan_K_fraction=1.0)
+def test_bank_loop_reverses_the_short_way_round():
+    """A reversal of a lift-down bank (150 deg to -150 deg) rolls through 180 deg, not through
+    lift-up: the angle never falls below its start (towards 90 deg and lift-up) and ends at
+    210 deg (= -150 deg)."""
+    dt, sigma, rate = 1e-3, math.radians(150.0), 0.0
+    cmd = math.radians(-150.0)
+    cos_min = 1.0
+    for _ in range(int(20.0 / dt)):
+        a = BANK.bank_acceleration(sigma, rate, cmd)
+        sigma, rate = sigma + rate * dt + 0.5 * a * dt * dt, rate + a * dt
+        assert sigma >= math.radians(150.0) - 1e-12
+        cos_min = min(cos_min, math.cos(sigma))
+    assert math.degrees(sigma) == pytest.approx(210.0, abs=0.1)
+    assert cos_min == pytest.approx(-1.0, abs=1e-6)  # through lift-down
 
 
-def _nominal_bank_flight(report_problem, inclination_deg, latitude_deg, bank=LATERAL):
-    p = report_problem.replace(
-        orbits=Orbits(
-            inclination_rad=math.radians(inclination_deg),
-            entry_latitude_rad=math.radians(latitude_deg),
-        )
-    )
-    d = bank.design(p)
-    assert d.summary["C_L_max"] <= bank.plan_bound + 1e-9
-    assert d.summary["C_L_min"] >= -bank.plan_bound - 1e-9
-    f = fly(d, ClosedLoop(), NOMINAL, settings=TruthSettings(model="full", control=bank))
-    return d, f
-
-
-def _check_bank_flight(d, f, inclination_deg, bank=LATERAL):
-    assert f.control == "bank"
-    # the truth's bank loop kept its limits along the whole flight (the rate is a state; the
-    # acceleration is measured as difference quotients of the integrated rate)
-    assert 0.0 < f.max_bank_rate_deg_s <= bank.max_rate_deg_s * (1 + 1e-6)
-    assert 0.0 < f.max_bank_accel_deg_s2 <= bank.max_accel_deg_s2 * (1 + 1e-6)
-    angle = np.asarray(f.trajectory["bank_deg"])
-    cl = np.asarray(f.trajectory["C_L"])  # the vertical lift flown: C_L_trim cos(sigma)
-    assert cl == pytest.approx(bank.C_L_trim * np.cos(np.radians(angle)), abs=1e-6)
-    assert f.reversals >= 1 and np.any(angle > 0) and np.any(angle < 0)
-    assert f.outcome == "exit"
-    assert f.target_inclination_deg == pytest.approx(inclination_deg, abs=1e-12)
-    assert abs(f.exit_inclination_error_deg) < 0.05  # the lateral logic's corridor holds
-
-
+# -- the predictor-corrector (guidance/npc.py) -------------------------------------------------
 @pytest.fixture(scope="module")
-def prograde(report_problem):
-    """The nominal bank flight of the lateral channel, equatorial prograde."""
-    return _nominal_bank_flight(report_problem, 0.0, 0.0)
+def npc_setup(report_problem):
+    """The default bank design, its predictor, structure and the entry state (bank angle of
+    the first phase's bound)."""
+    from aeroassist.guidance import npc
+
+    d = BANK.design(report_problem)
+    q = d.problem
+    pred = npc.predictor(q, BANK, 2)
+    signs, switches = npc.structure(d)
+    b = BANK.plan_bound
+    x0 = (q.top_radius_km, q.entry.speed_km_s, q.entry.gamma_rad, math.acos(b / BANK.C_L_trim))
+    target = (q.exit.speed_km_s, q.exit.gamma_rad, d.summary["final_altitude_km"])
+    return SimpleNamespace(d=d, q=q, pred=pred, signs=signs, switches=switches, b=b, x0=x0,
+                           target=target, npc=npc)
+
+
+def _ivp_exit(pred, x0, levels, switches, P):
+    """The exit of the same equations (the predictor's rates, CasADi's virtual machine)
+    integrated by DOP853 with events on the switch energies and the top radius."""
+    x, t = np.asarray(x0, float), 0.0
+    for j, u in enumerate(levels):
+        def top(tt, xx):
+            return xx[0] - pred.r_top
+
+        top.terminal, top.direction = True, 1.0
+        events = [top]
+        if j < len(switches):
+            def switch(tt, xx, e_s=switches[j]):
+                return pred.energy(xx) - e_s
+
+            switch.terminal, switch.direction = True, 1.0
+            events.append(switch)
+        sol = solve_ivp(lambda tt, xx, u=u: pred.rates(xx, u, P).full().ravel(), (t, t + 2000.0),
+                        x, method="DOP853", rtol=1e-11, atol=1e-11, max_step=5.0, events=events)
+        x, t = sol.y[:, -1], float(sol.t[-1])
+        if sol.t_events[0].size:
+            return t, x
+    raise AssertionError("the independent integration did not exit")
+
+
+def test_npc_structure_is_the_designs(npc_setup):
+    """The design's bang-bang structure: lift up, down, up (two switches, increasing)."""
+    s = npc_setup
+    assert s.signs == [1.0, -1.0, 1.0]
+    assert len(s.switches) == 2 and s.q.e1 < s.switches[0] < s.switches[1] < s.q.e2
+
+
+def test_npc_predictor_agrees_with_an_independent_integration(npc_setup):
+    """The compiled fixed-step RK4 predictor (1 s) against DOP853 (rtol 1e-11) of the same
+    equations, a dispersed density (x 0.8) and a three-phase plan: exit time within 0.05 s,
+    speed within 1e-4 km/s, angle within 1e-5 rad (measured 0.004 s, 1.9e-5 km/s, 1.4e-6
+    rad)."""
+    s = npc_setup
+    levels = [s.b, -0.8 * s.b, 0.8 * s.b]
+    switches = [19.6, 29.33]
+    P = np.array([math.log(0.8), 0.0])
+    ex = s.pred.predict(0.0, s.x0, levels, switches, P, dt=1.0, t_max=2000.0)
+    t, x = _ivp_exit(s.pred, s.x0, levels, switches, P)
+    assert ex["t"] == pytest.approx(t, abs=0.05)
+    assert ex["V"] == pytest.approx(x[1], abs=1e-4)
+    assert ex["gamma"] == pytest.approx(x[2], abs=1e-5)
+    assert ex["r"] == pytest.approx(s.pred.r_top, abs=1e-6)
+
+
+@pytest.mark.parametrize("density", [1.0, 0.8], ids=["nominal", "density-0.8"])
+def test_npc_corrector_hits_the_design_exit(npc_setup, density):
+    """From the entry state (nominal density, or a density x 0.8 known to the estimator) the
+    corrector converges, and the corrected plan flown by the independent integration exits
+    within 0.5 km of the design's apogee and 0.2 m/s of its ΔV2, within the plan bound.
+
+    With a 0.25 s predictor step: the default 1 s step's own error on this 573 s pass is 4.8
+    m/s and 7.9 s (0.29 m/s at 0.5 s, 0.018 m/s at 0.25 s; measured against the same DOP853),
+    the skim amplifying it -- the closed loop re-predicts every 2 s as the horizon shrinks."""
+    import dataclasses
+
+    from aeroassist.orbits import circularization_impulse
+
+    s = npc_setup
+    levels = [sg * s.b * (1.0 if i == 0 else 0.8) for i, sg in enumerate(s.signs)]
+    P = np.array([math.log(density), 0.0])
+    opts = dataclasses.replace(BANK.corrector, dt_s=0.25)
+    c = s.npc.correct(s.pred, opts, 0.0, s.x0, levels, s.switches, P, bound=s.b,
+                      target=s.target, max_iter=opts.max_iter_first)
+    assert c.converged, c.message
+    assert max(abs(u) for u in c.levels) <= s.b + 1e-12
+    assert c.exit["V"] == pytest.approx(s.target[0], abs=BANK.corrector.tol_V_km_s)
+    _, x = _ivp_exit(s.pred, s.x0, c.levels, c.switches, P)
+    mu = s.q.earth.mu_km3_s2
+    from aeroassist.orbits import apoapsis_radius
+
+    apogee = apoapsis_radius(mu, x[0], x[1], x[2]) - s.q.earth.radius_km
+    assert apogee == pytest.approx(s.target[2], abs=0.5)
+    dv2 = circularization_impulse(mu, x[0], x[1], x[2])
+    assert dv2 == pytest.approx(s.d.delta_v2_km_s, abs=0.2e-3)
+
+
+def test_npc_failure_is_reported_and_the_last_plan_kept(npc_setup, report_problem):
+    """A corrector that cannot converge returns a failed Correction (status and message from
+    the one table), and the guide records it and keeps flying its last good plan."""
+    from aeroassist.guidance.npc import BankPredictorCorrectorGuide
+    from aeroassist.solvers.result import Status
+
+    s = npc_setup
+    levels = [sg * s.b * (1.0 if i == 0 else 0.8) for i, sg in enumerate(s.signs)]
+    c = s.npc.correct(s.pred, BANK.corrector, 0.0, s.x0, levels, s.switches, np.zeros(2),
+                      bound=s.b, target=s.target, max_iter=1)
+    assert not c.converged and c.status == Status.MAX_ITERATIONS
+    assert c.message.startswith("iteration limit reached") and "iterations" in c.message
+    guide = BankPredictorCorrectorGuide(s.d, ClosedLoop(), BANK)
+    before = (guide.levels, guide.switches)
+    rE = s.q.earth.radius_km
+    guide.update(30.0, rE + 60.0, 3.0, -0.5)  # 3 km/s diving at 60 km: no plan exits
+    rec = guide.records[-1]
+    assert not rec.converged and rec.kept_last_plan
+    assert rec.status == Status.INTEGRATION_FAILED and "does not exit" in rec.message
+    assert (guide.levels, guide.switches) == before
+
+
+def test_predictor_corrector_options_are_validated():
+    from aeroassist.guidance.npc import PredictorCorrector
+
+    for kwargs, needle in (({"dt_s": 0.0}, "npc dt"), ({"reserve": 1.5}, "npc reserve"),
+                           ({"max_iter": 0}, "npc max_iter"),
+                           ({"tol_V_km_s": -1.0}, "npc tol_V_km_s")):
+        with pytest.raises(ValueError, match=needle):
+            PredictorCorrector(**kwargs)
 
 
 @pytest.mark.slow
@@ -221,34 +328,62 @@ def test_bank_design_flies_the_trimmed_drag_to_the_exit_state(report_problem):
     assert np.all(err >= -1e-12) and np.all(err <= BANK.plan_drag_error_bound(REPORT_VEHICLE))
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    raises=RuntimeError,
-    reason="measured: the closed loop's re-planner does not converge on the trimmed-drag "
-    "plan's nominal pass from the design: line search fails at its first Newton iteration "
-    "(residual 0.065 at K' = 0.1 K, 0.045 at 0.3 K, 0.128 at K' = K with |C_L| <= 0.45: the "
-    "direct design, a bang-bang / relaxed optimum; a collocation Newton with the law's jumps "
-    "between the bounds has no sensitivity of the states to the co-states but through the "
-    "switch locations, which need to be unknowns); benchmarks/README.md",
-)
-def test_bank_nominal_flight_hits_the_design_apogee(report_problem):
-    d, f = _nominal_bank_flight(report_problem, 0.0, 0.0, bank=BANK)
-    assert abs(f.apogee_altitude_km - d.summary["final_altitude_km"]) < 1.0
-    assert abs(f.delta_v2_error_km_s) < 0.5e-3
+# -- nominal closed-loop flights in the full rotating truth ------------------------------------
+def _nominal_bank_flight(report_problem, inclination_deg, latitude_deg, bank=BANK):
+    p = report_problem.replace(
+        orbits=Orbits(
+            inclination_rad=math.radians(inclination_deg),
+            entry_latitude_rad=math.radians(latitude_deg),
+        )
+    )
+    d = bank.design(p)
+    assert d.summary["C_L_max"] <= bank.plan_bound + 1e-9
+    assert d.summary["C_L_min"] >= -bank.plan_bound - 1e-9
+    f = fly(d, ClosedLoop(), NOMINAL, settings=TruthSettings(model="full", control=bank))
+    return d, f
 
 
-def test_bank_nominal_flight_prograde(prograde):
-    _check_bank_flight(*prograde, 0.0)
+def _check_bank_flight(d, f, inclination_deg, bank=BANK):
+    assert f.control == "bank"
+    # the truth's bank loop kept its limits along the whole flight (the rate is a state; the
+    # acceleration is measured as difference quotients of the integrated rate)
+    assert 0.0 < f.max_bank_rate_deg_s <= bank.max_rate_deg_s * (1 + 1e-6)
+    assert 0.0 < f.max_bank_accel_deg_s2 <= bank.max_accel_deg_s2 * (1 + 1e-6)
+    angle = np.asarray(f.trajectory["bank_deg"])
+    cl = np.asarray(f.trajectory["C_L"])  # the vertical lift flown: C_L_trim cos(sigma)
+    assert cl == pytest.approx(bank.C_L_trim * np.cos(np.radians(angle)), abs=1e-6)
+    assert f.reversals >= 1 and np.any(angle > 0) and np.any(angle < 0)
+    assert f.outcome == "exit"
+    assert f.target_inclination_deg == pytest.approx(inclination_deg, abs=1e-12)
+    assert abs(f.exit_inclination_error_deg) < 0.05  # the lateral logic's corridor holds
+    # every update's record says how its corrector ended
+    assert all(u.exit_mode == "predictor-corrector" and u.message for u in f.updates)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "inclination_deg, latitude_deg", [(180.0, 0.0), (51.6, 30.0)], ids=["retrograde", "51.6deg"]
+    "inclination_deg, latitude_deg",
+    [
+        pytest.param(0.0, 0.0, marks=pytest.mark.xfail(
+            strict=True, raises=AssertionError,
+            reason="measured: the prograde nominal bank flight exits at 906.6 km apogee, "
+            "+45.6 m/s of dV2 (261 of 356 corrector updates fail from t = 182 s: the skim's "
+            "level at the plan bound -0.45 cannot hold the vehicle down at the estimated "
+            "density factor 0.90); benchmarks/README.md")),
+        (180.0, 0.0),
+        (51.6, 30.0),
+    ],
+    ids=["prograde", "retrograde", "51.6deg"],
 )
-def test_bank_nominal_flight_other_planes(report_problem, inclination_deg, latitude_deg):
+def test_bank_nominal_flight_hits_the_design_apogee(report_problem, inclination_deg,
+                                                    latitude_deg):
+    """The nominal closed-loop bank flight (predictor-corrector) in the full rotating truth:
+    exit within 1 km of the design's apogee and 0.5 m/s of its ΔV2, the lateral corridor and
+    the bank limits held (issue 10's acceptance for nominal flights)."""
     d, f = _nominal_bank_flight(report_problem, inclination_deg, latitude_deg)
     _check_bank_flight(d, f, inclination_deg)
+    assert abs(f.apogee_altitude_km - d.summary["final_altitude_km"]) < 1.0
+    assert abs(f.delta_v2_error_km_s) < 0.5e-3
 
 
 def test_lift_control_flies_bank_zero(report_problem):

@@ -24,14 +24,17 @@ indirect machinery usable (``K' -> 0`` is its limit).  The margin (10 % by defau
 ``|cos sigma| <= 0.9``, so ``|sin sigma| >= 0.44``) keeps lateral authority at every point of
 the plan; the truth flies ``|sigma| = arccos(u_plan / C_L_trim)``.
 
-**Status (measured, benchmarks/README.md).**  The design of the trimmed-drag plan is the direct
-method's pass (:meth:`BankControl.design`; the indirect solve finds no starting point), which
-reaches the exit state (28).  The closed loop's re-planner does not yet converge on it (line
-search fails at its first Newton iteration, also for ``plan_K_fraction = 1`` at this trim:
-it follows the tight lift bound and the direct design), so ``--control bank`` at the defaults
-stops with that error.  ``C_L_trim = 1`` with ``plan_K_fraction = 1`` (the vehicle's own
-polar, whose drag falls with the lift: the previous session's plan, an indirect design) flies,
-with the lateral channel below, but misses the design's exit by hundreds of km.
+**Closed loop: the predictor-corrector.**  The design of the trimmed-drag plan is the direct
+method's pass (:meth:`BankControl.design`; the indirect solve finds no starting point), nearly
+bang-bang: lift up to e = 20.98, lift down (a 680 s skim, climbing from 98 to 123 km), lift up for the last
+60 s.  A collocation re-planner cannot follow it (the engine's Newton fails at its first
+iteration: with the control jumping between the bounds the states depend on the co-states
+through the switch locations only, measured last session), so with the closed loop
+(``--law closed-loop``) bank control flies the numerical predictor-corrector of :mod:`.npc`
+(:meth:`BankControl.guide`): the design's structure, its switch energies and later levels
+solved every 2 s on the predicted exit.  That is the only bank closed loop (the engine
+re-plan of the previous session is removed); the open loop and the stored table fly their own
+C_L schedule as the vertical lift.  Measured results are in benchmarks/README.md.
 
 **Trim point.**  The report's exit state (28) is reachable only at moderate trim: the drag of a
 high trim bleeds the energy before the vehicle can climb out.  Measured with the direct method
@@ -107,6 +110,8 @@ class BankControl:
     plan_K_fraction : float
         The plan's ``K'/K``, in (0, 1] (module docstring; 1 is the vehicle's own polar, the plan
         of the previous session whose drag falls with its lift).
+    corrector : PredictorCorrector
+        Options of the closed loop's predictor-corrector (:mod:`.npc`).
     """
 
     C_L_trim: float = DEFAULT_C_L_TRIM
@@ -119,7 +124,7 @@ class BankControl:
     lateral_interval_s: float = 1.0
     vertical: str = "lift"
     plan_K_fraction: float = DEFAULT_PLAN_K_FRACTION
-    corrector: PredictorCorrector = PredictorCorrector()
+    corrector: PredictorCorrector = dataclasses.field(default_factory=PredictorCorrector)
     name: ClassVar[str] = "bank"
 
     def __post_init__(self) -> None:

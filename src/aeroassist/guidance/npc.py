@@ -1,50 +1,58 @@
 """Numerical predictor-corrector (NPC) of bank-angle control on the design's bang-bang structure.
 
-The vertical channel of :class:`~aeroassist.guidance.bank.BankControl` in the closed loop.  For a
-trimmed vehicle (constant drag ``C_D(C_L_trim)``) the optimal vertical lift ``u = C_L_trim cos
-sigma`` is bang-bang between the plan bounds ``+-b``, ``b = (1 - margin) C_L_trim`` (Lu,
-Cerimele, Tigges, Matz 2015, "Optimal aerocapture guidance", the FNPAG; the report's own
-trimmed-drag design is bang-bang too, :meth:`BankControl.design`).  So the guidance does not
-re-solve an optimal control problem: it keeps the design's *structure* -- which bound first and
-how many switches, read from the design's ``C_L(e)`` by :func:`structure` -- and solves, at every
-update, the one or two numbers of that structure that make the *predicted* exit the design's:
+The vertical channel of :class:`~aeroassist.guidance.bank.BankControl` in the closed loop (the
+route of Lu, Cerimele, Tigges and Matz 2015, "Optimal aerocapture guidance", JGCD 38(4): for a
+trimmed vehicle, constant drag, the optimal vertical lift ``u = C_L_trim cos sigma`` is
+bang-bang between the plan bounds ``+-b``, ``b = (1 - margin) C_L_trim``).  The guidance does
+not re-solve an optimal control problem: it keeps the design's *structure* -- which bound first
+and how many switches, read from the design's ``C_L(e)`` by :func:`structure` (the report's
+trimmed-drag design, :meth:`BankControl.design`: lift up, down, up) -- and solves, at every
+update (``update_interval_s``, 2 s), the few numbers of that structure that make the
+*predicted* exit the design's.
 
-* while two or more switches are ahead: the next two switch times (the other levels fixed);
-* with one switch ahead: that switch time and the level of the last phase;
-* in the last phase: its level alone, to the design's apogee (the FNPAG's second phase).
+**Unknowns.**  The energies of the switches ahead and the levels of the phases after the first
+that are not passed (the first phase flies the bound of the design).  The current phase's level
+may use the plan bound ``b``; a later phase's level is kept within ``reserve * b`` (0.8), so it
+still has authority both ways when it becomes current (at the bound it could correct one way
+only: the design's skim is at ``-b``, and a vehicle that drifts up there cannot be pushed down).
+With two or more unknowns the targets are the design's exit speed and flight-path angle; in the
+last phase (one level) the least squares of its apogee and ΔV2 errors (scaled by
+``tol_apogee_km`` and ``tol_delta_v2_km_s``).  Every level stays within ``|u| <= b``: the
+plan's bound holds; the truth's ``cos sigma`` reaches 1 only while rolling.
 
-The last phase is flown at ``reserve * b`` (default 0.8: its lift is the corrector's authority
-once the earlier switches are passed; at the bound it could correct one way only), so the first
-update's (two-switch) solution differs from the design's switch times; every level stays within
-the plan bound ``|u| <= b``.
+**Predictor** (:class:`Predictor`).  The planar equations (7)-(9)
+(:func:`~aeroassist.dynamics.time_domain.planar_rates`, the model written once) of the
+*inertial* state with the trimmed drag, the vertical lift ``C_L_trim cos sigma`` of a modelled
+roll towards each phase's command, and the density of the estimator (the lift closed loop's
+:class:`~aeroassist.guidance.estimation.DensityEstimator`: ``rho_model(h) exp(sum_j P_j
+xi^j)``), from the navigated inertial ``(r, V, gamma)`` and the bank angle at the update.
+Integrated by a fixed-step RK4 (1 s; CasADi-generated C, :func:`~aeroassist.solvers.fast.
+compile_functions`, :data:`CHUNK` steps per call); a switch (an energy) and the exit (the top
+radius, climbing) are each landed on by the RK4 step of the length that reaches it (secant), so
+the predicted exit is a smooth function of the unknowns.  Measured: one prediction of a whole
+pass costs ~1-2 ms CPU and agrees with DOP853 (rtol 1e-11) on the same equations to 0.02 m/s
+and 1.4e-6 rad (``tests/test_bank.py``).
 
-**Predictor.**  The planar equations (7)-(9) (:func:`~aeroassist.dynamics.time_domain.
-planar_rates`, the model written once) of the *inertial* state with the trimmed drag, the
-vertical lift ``u`` and the density of the estimator (:class:`~aeroassist.guidance.estimation.
-DensityEstimator`, the lift closed loop's: ``rho_model(h) exp(sum_j P_j xi^j)``), from the
-navigated inertial ``(r, V, gamma)`` at the update's time.  They are integrated by a fixed-step
-RK4 (CasADi-generated C, :func:`~aeroassist.solvers.fast.compile_functions`) in segments between
-the switches: each segment has a fixed number of steps per update (so the predicted exit is a
-smooth function of the switch times), the last phase steps ``dt_s`` until the radius crosses the
-top of the atmosphere climbing, and the crossing is the RK4 step of the length that lands on it
-(solved by secant).  The target is the design's inertial exit: ``(V2, gamma2)`` of (28) at the top
-radius (the design's apogee and ΔV2), whatever the orbit plane.
-
-**Corrector.**  Levenberg-Marquardt on the scaled exit errors ``((V - V2)/tol_V, (gamma -
-gamma2)/tol_gamma)`` (or the apogee error alone in the last phase) with forward-difference
-Jacobians, the unknowns projected on their bounds (switches ordered, after the current time; the
-level within ``+-b``), the damping raised when a step does not reduce the error.  Converged when
-every scaled error is below 1.  A corrector that does not converge reports its
-:class:`~aeroassist.solvers.result.Status` and message in the update's record and the last good
-plan is flown on; a prediction that never exits (the vehicle falls or stays in) is an
-``INTEGRATION_FAILED`` evaluation, never an exception.
+**Corrector** (:func:`correct`).  Gauss-Newton with forward-difference Jacobians: the
+minimum-norm step in scaled unknowns (switches per 0.1 km^2/s^2, levels per 0.05), unknowns at a
+bound that the step pushes out held there, backtracking on the error, a Levenberg-Marquardt step
+when that fails; when Newton fails from the plan, a bisection of the current level (or, in the
+first phase, the next switch) on the sign of the predicted speed error (a pass that does not
+exit counts as too slow) restarts it.  Converged when every scaled error is below 1
+(``tol_V_km_s``, ``tol_gamma_rad``), or in the last phase at the least-squares optimum.  A
+corrector that does not converge returns a failed :class:`Correction` with its
+:class:`~aeroassist.solvers.result.Status` (one table, ``solvers/result.py``) and message; the
+guide records it and flies on the last good plan -- never an exception.
 
 **Frames.**  The guidance sees the navigated *inertial* ``(r, V, gamma)`` (the truth converts
-its Earth-relative state, :func:`~aeroassist.guidance.truth.fly`); the prediction is posed in
-the non-rotating orbit plane, where the rotation's terms vanish; the Earth-relative flow's
-different dynamic pressure is in the measured drag and so in the estimated density factor (as in
-the lift closed loop, :mod:`.laws`).  Between updates the vehicle flies the plan's level of the
-current time.
+its Earth-relative state, :func:`~aeroassist.guidance.truth.fly`) and its own bank angle; the
+target is the design's inertial exit ((28) read as inertial: its apogee and ΔV2 whatever the
+orbit plane).  The prediction is posed in the non-rotating orbit plane, where the rotation's
+terms vanish; the Earth-relative flow's different dynamic pressure is in the measured drag and
+so in the estimated density factor (as in the lift closed loop, :mod:`.laws`).  Between updates
+the vehicle flies the plan's level of the phase of its measured energy.  Bank reversals (the
+lateral logic, :mod:`.bank`) are not predicted; a reversal in progress is (the bank angle is
+given in the frame of the command's sign).
 """
 
 from __future__ import annotations
@@ -77,7 +85,9 @@ class PredictorCorrector:
     Parameters
     ----------
     dt_s : float
-        Largest RK4 step of the predictor, s, in (0, 10].
+        RK4 step of the predictor, s, in (0, 10].  Its error on the 573 s pass corrected from
+        entry is 4.8 m/s at the default 1 s, 0.29 m/s at 0.5 s, 0.018 m/s at 0.25 s (against
+        DOP853 on the same equations; the skim amplifies it, and it shrinks with the horizon).
     reserve : float
         The last phase's nominal level as a fraction of the plan bound, in (0, 1].
     update_interval_s : float
@@ -275,7 +285,7 @@ class Predictor:
         e_now = float(self.energy(x))
         j = sum(1 for e in switches if e <= e_now)
         below = x[0] < r_top
-        n_chunks = int(math.ceil(t_max / (dt * CHUNK)))
+        n_chunks = math.ceil(t_max / (dt * CHUNK))
         for _ in range(n_chunks):
             u = levels[j]
             X = np.asarray(self.chunk(x, dt, u, P)[0])
@@ -299,7 +309,7 @@ class Predictor:
             if i_sw < CHUNK:
                 xa = x if i_sw == 0 else X[:, i_sw - 1]
                 e_s = switches[j]
-                hc, x = self._land(xa, dt, u, P, lambda z: self.energy(z) - e_s)
+                hc, x = self._land(xa, dt, u, P, lambda z, e_s=e_s: self.energy(z) - e_s)
                 if x[0] < r_floor:
                     return None
                 below = below or bool(np.any(r[:i_sw] < r_top)) or x[0] < r_top
@@ -434,7 +444,7 @@ def correct(pred: Predictor, opts: PredictorCorrector, t0, x0, levels, switches,
 
     def project(theta):
         th = np.array(theta, float)
-        for i, (kind, j) in enumerate(unknowns):  # in order: the switches stay ordered
+        for i in range(len(unknowns)):  # in order: the switches stay ordered
             lo, hi = limits(th)
             th[i] = min(max(th[i], lo[i]), hi[i])
         return th
