@@ -26,8 +26,8 @@ the plan; the truth flies ``|sigma| = arccos(u_plan / C_L_trim)``.
 
 **Closed loop: the predictor-corrector.**  The design of the trimmed-drag plan is the direct
 method's pass (:meth:`BankControl.design`; the indirect solve finds no starting point), nearly
-bang-bang: lift up to e = 20.98, lift down (a 680 s skim, climbing from 98 to 123 km), lift up for the last
-60 s.  A collocation re-planner cannot follow it (the engine's Newton fails at its first
+bang-bang: lift up to e = 20.98, lift down (a 680 s skim, climbing from 98 to 123 km), lift
+up for the last 60 s.  A collocation re-planner cannot follow it (the engine's Newton fails at its first
 iteration: with the control jumping between the bounds the states depend on the co-states
 through the switch locations only, measured last session), so with the closed loop
 (``--law closed-loop``) bank control flies the numerical predictor-corrector of :mod:`.npc`
