@@ -25,16 +25,16 @@ indirect machinery usable (``K' -> 0`` is its limit).  The margin (10 % by defau
 the plan; the truth flies ``|sigma| = arccos(u_plan / C_L_trim)``.
 
 **Closed loop: the predictor-corrector.**  The design of the trimmed-drag plan is the direct
-method's pass (:meth:`BankControl.design`; the indirect solve finds no starting point), nearly
-bang-bang: lift up to e = 20.98, lift down (a 680 s skim, climbing from 98 to 123 km), lift
-up for the last 60 s.  A collocation re-planner cannot follow it (the engine's Newton fails at its first
-iteration: with the control jumping between the bounds the states depend on the co-states
-through the switch locations only, measured last session), so with the closed loop
-(``--law closed-loop``) bank control flies the numerical predictor-corrector of :mod:`.npc`
-(:meth:`BankControl.guide`): the design's structure, its switch energies and later levels
-solved every 2 s on the predicted exit.  That is the only bank closed loop (the engine
-re-plan of the previous session is removed); the open loop and the stored table fly their own
-C_L schedule as the vertical lift.  Measured results are in benchmarks/README.md.
+method's pass (:meth:`BankControl.design`; the indirect solve finds no starting point),
+nearly bang-bang: lift up to e = 20.98, lift down (a 680 s skim, climbing from 98 to 123
+km), lift up for the last 60 s.  A collocation re-planner cannot follow it (the engine's
+Newton fails at its first iteration: with the control jumping between the bounds the states
+depend on the co-states through the switch locations only, measured last session), so with
+the closed loop (``--law closed-loop``) bank control flies the numerical predictor-corrector
+of :mod:`.npc` (:meth:`BankControl.guide`): the design's structure, its switch energies and
+later levels solved every 2 s on the predicted exit.  That is the only bank closed loop (the
+engine re-plan of the previous session is removed); the open loop and the stored table fly
+their own C_L schedule as the vertical lift.  Measured results are in benchmarks/README.md.
 
 **Trim point.**  The report's exit state (28) is reachable only at moderate trim: the drag of a
 high trim bleeds the energy before the vehicle can climb out.  Measured with the direct method
