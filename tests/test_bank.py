@@ -297,6 +297,7 @@ def test_predictor_corrector_options_are_validated():
 
     for kwargs, needle in (({"dt_s": 0.0}, "npc dt"), ({"reserve": 1.5}, "npc reserve"),
                            ({"max_iter": 0}, "npc max_iter"),
+                           ({"current_trim_fraction": 0.0}, "npc current trim fraction"),
                            ({"tol_V_km_s": -1.0}, "npc tol_V_km_s")):
         with pytest.raises(ValueError, match=needle):
             PredictorCorrector(**kwargs)
@@ -364,12 +365,7 @@ def _check_bank_flight(d, f, inclination_deg, bank=BANK):
 @pytest.mark.parametrize(
     "inclination_deg, latitude_deg",
     [
-        pytest.param(0.0, 0.0, marks=pytest.mark.xfail(
-            strict=True, raises=AssertionError,
-            reason="measured: the prograde nominal bank flight exits at 906.6 km apogee, "
-            "+45.6 m/s of dV2 (261 of 356 corrector updates fail from t = 182 s: the skim's "
-            "level at the plan bound -0.45 cannot hold the vehicle down at the estimated "
-            "density factor 0.90); benchmarks/README.md")),
+        (0.0, 0.0),
         (180.0, 0.0),
         (51.6, 30.0),
     ],

@@ -22,7 +22,9 @@ makes the Hamiltonian nearly linear in ``u`` (the constant-drag optimum is bang-
 then lift up, Lu et al. 2015, "Optimal aerocapture guidance"), which keeps the control law of the
 indirect machinery usable (``K' -> 0`` is its limit).  The margin (10 % by default:
 ``|cos sigma| <= 0.9``, so ``|sin sigma| >= 0.44``) keeps lateral authority at every point of
-the plan; the truth flies ``|sigma| = arccos(u_plan / C_L_trim)``.
+the plan; the truth flies ``|sigma| = arccos(u_plan / C_L_trim)``.  The closed loop's
+predictor-corrector keeps it for the later phases and lets the current phase use the whole
+``C_L_trim`` (:mod:`.npc`: prograde, the relative flow's lower dynamic pressure needs it).
 
 **Closed loop: the predictor-corrector.**  The design of the trimmed-drag plan is the direct
 method's pass (:meth:`BankControl.design`; the indirect solve finds no starting point),

@@ -12,13 +12,18 @@ update (``update_interval_s``, 2 s), the few numbers of that structure that make
 
 **Unknowns.**  The energies of the switches ahead and the levels of the phases after the first
 that are not passed (the first phase flies the bound of the design).  The current phase's level
-may use the plan bound ``b``; a later phase's level is kept within ``reserve * b`` (0.8), so it
-still has authority both ways when it becomes current (at the bound it could correct one way
-only: the design's skim is at ``-b``, and a vehicle that drifts up there cannot be pushed down).
+may use the vehicle's whole ``C_L_trim`` (``current_trim_fraction``, 1: ``cos sigma = +-1``); a
+later phase's level is kept within ``reserve * b`` (0.8), so it still has authority both ways
+when it becomes current (at the bound it could correct one way only: the design's skim is at
+``-b``, and a vehicle that drifts up there cannot be pushed down).  Measured: with the current
+phase held at ``b`` too, the prograde nominal flight over the rotating Earth skipped out (the
+relative flow's dynamic pressure is ``(V_rel/V)^2 ~ 0.9`` of the inertial design's, and the
+skim's ``-b`` could not hold the vehicle down: +183 km apogee, 261 of 356 updates failed); with
+``C_L_trim`` it exits at -0.22 km, +0.22 m/s, 2 of 398 updates failed.
 With two or more unknowns the targets are the design's exit speed and flight-path angle; in the
 last phase (one level) the least squares of its apogee and ΔV2 errors (scaled by
-``tol_apogee_km`` and ``tol_delta_v2_km_s``).  Every level stays within ``|u| <= b``: the
-plan's bound holds; the truth's ``cos sigma`` reaches 1 only while rolling.
+``tol_apogee_km`` and ``tol_delta_v2_km_s``).  Every planned later phase stays within
+``|u| <= reserve * b`` and the design within ``b``: the margin is the plan's reserve.
 
 **Predictor** (:class:`Predictor`).  The planar equations (7)-(9)
 (:func:`~aeroassist.dynamics.time_domain.planar_rates`, the model written once) of the
@@ -90,6 +95,13 @@ class PredictorCorrector:
         DOP853 on the same equations; the skim amplifies it, and it shrinks with the horizon).
     reserve : float
         The last phase's nominal level as a fraction of the plan bound, in (0, 1].
+    current_trim_fraction : float
+        The current phase's level bound as a fraction of ``C_L_trim``, in (0, 1] (default 1:
+        the vehicle's whole vertical lift, ``cos sigma = +-1``; the plan's margin stays the
+        later phases' reserve).  Prograde over the rotating Earth the relative flow's dynamic
+        pressure is ``(V_rel/V)^2 ~ 0.9`` of the inertial design's, and the skim's lift-down at
+        the plan bound ``(1 - margin) C_L_trim`` could not hold the vehicle down (the nominal
+        flight skipped out at +183 km, 261 of 356 updates failed, with 0.9).
     update_interval_s : float
         Time between corrector updates, s, in (0, 60].
     max_iter, max_iter_first : int
@@ -107,6 +119,7 @@ class PredictorCorrector:
 
     dt_s: float = 1.0
     reserve: float = 0.8
+    current_trim_fraction: float = 1.0
     update_interval_s: float = 2.0
     max_iter: int = 15
     max_iter_first: int = 60
@@ -120,6 +133,8 @@ class PredictorCorrector:
     def __post_init__(self) -> None:
         in_range("npc dt", self.dt_s, 0.0, 10.0, lo_open=True, unit="s")
         in_range("npc reserve", self.reserve, 0.0, 1.0, lo_open=True)
+        in_range("npc current trim fraction", self.current_trim_fraction, 0.0, 1.0,
+                 lo_open=True)
         in_range("npc update interval", self.update_interval_s, 0.0, 60.0, lo_open=True,
                  unit="s")
         for name in ("max_iter", "max_iter_first"):
@@ -373,7 +388,7 @@ class Correction:
 
 def correct(pred: Predictor, opts: PredictorCorrector, t0, x0, levels, switches, P, *,
             bound: float, target: tuple[float, float, float],
-            max_iter: int | None = None) -> Correction:
+            max_iter: int | None = None, current_bound: float | None = None) -> Correction:
     """Solve the unknowns of the structure (module docstring) at ``(t0, x0)``.
 
     The unknowns are every switch energy ahead and the level of every phase after the first
@@ -400,6 +415,8 @@ def correct(pred: Predictor, opts: PredictorCorrector, t0, x0, levels, switches,
         ``(V2, gamma2, apogee altitude)`` of the design's inertial exit.
     max_iter : int, optional
         Iterations (default ``opts.max_iter``).
+    current_bound : float, optional
+        The bound on the current phase's level (default ``bound``).
 
     Returns
     -------
@@ -407,6 +424,7 @@ def correct(pred: Predictor, opts: PredictorCorrector, t0, x0, levels, switches,
     """
     levels = list(map(float, levels))
     switches = list(map(float, switches))
+    cur = bound if current_bound is None else float(current_bound)
     n = len(switches)
     e0 = float(pred.energy(np.asarray(x0, float)))
     k = sum(1 for e in switches if e <= e0)
@@ -437,8 +455,8 @@ def correct(pred: Predictor, opts: PredictorCorrector, t0, x0, levels, switches,
             if kind == "s":
                 lo[i] = e0 if j == k else sw[j - 1]
                 hi[i] = e2 if j == n - 1 else sw[j + 1]
-            else:  # the current phase may use the bound, a later one keeps the reserve
-                b = bound if j == k else opts.reserve * bound
+            else:  # the current phase may use its bound, a later one keeps the reserve
+                b = cur if j == k else opts.reserve * bound
                 lo[i], hi[i] = -b, b
         return lo, hi
 
@@ -700,6 +718,7 @@ class BankPredictorCorrectorGuide(Guide):
         del rate  # the model's roll has no rate state
         c = correct(self.pred, self.opts, t, x0, lv, sw, P, bound=self.bound,
                     target=self.target,
+                    current_bound=self.opts.current_trim_fraction * self.bank.C_L_trim,
                     max_iter=self.opts.max_iter_first if first else self.opts.max_iter)
         h = r - self.ctx.rE
         self.records.append(UpdateRecord(
