@@ -305,8 +305,21 @@ class ReversalLogic:
         """The first sign: the one that turns the velocity towards the plane (+ on it)."""
         self.sign = -1.0 if epsilon > 0.0 else 1.0
 
-    def check(self, t: float, e: float, epsilon: float) -> bool:
-        """Reverse the bank (and return True) when ``sign * epsilon`` leaves the corridor."""
+    def check(self, t: float, e: float, epsilon: float, sigma: float | None = None,
+              magnitude: float | None = None) -> bool:
+        """Reverse the bank (and return True) when ``sign * epsilon`` leaves the corridor.
+
+        With the vehicle's bank angle ``sigma`` and the command's ``magnitude`` (rad), a
+        reversal is held while the vehicle rolls across the horizontal (``|sigma|`` and the
+        magnitude on different sides of 90 deg: at a switch of the vertical lift): reversed
+        there, the short way to the new command passes through the other vertical extreme
+        (measured, dispersed prograde sample 0: a reversal at the dive's lift-up to lift-down
+        switch rolled through lift-up at the bottom of the dive and the vehicle skipped out).
+        """
+        if sigma is not None and magnitude is not None:
+            c = math.cos(sigma)
+            if c * math.cos(magnitude) < 0.0:
+                return False
         if self.sign * epsilon > self.control.corridor_rad(e, self.e1, self.e2):
             self.sign = -self.sign
             self.reversal_times.append(float(t))

@@ -512,7 +512,8 @@ def fly(design: GuidanceDesign, law, dispersion: Dispersion = NOMINAL, *,
             break
         if bank is not None:
             xn = guidance_state(x[:, None], t)[:, 0]
-            logic.check(t, guide.energy(xn[0], xn[1]), epsilon(x, t))
+            logic.check(t, guide.energy(xn[0], xn[1]), epsilon(x, t), sigma=float(x[6]),
+                        magnitude=bank.bank_magnitude(guide.control(t, xn), problem.vehicle))
         if t >= next_update - 1e-9 and t < settings.t_max_s:
             if bank is not None:  # the guidance knows its bank angle, rate and reversal sign
                 guide.bank_state = (float(x[6]) * logic.sign, float(x[7]) * logic.sign)
