@@ -128,6 +128,20 @@ def test_reversal_logic_reverses_when_the_error_leaves_the_corridor():
     assert logic.reversal_times == [2.0] and logic.reversals == 1
 
 
+def test_reversal_is_held_while_rolling_across_the_horizontal():
+    """At a switch of the vertical lift (the vehicle lift up at 26 deg, the command lift down
+    at 126 deg) a reversal waits: the short way to -126 deg would roll through lift up; once
+    the vehicle is past 90 deg it reverses (through lift down)."""
+    logic = ReversalLogic(BANK, 40.0, 30.0)
+    logic.start(0.0)
+    out = 1.1 * math.radians(BANK.corridor_entry_deg)
+    up, down = math.radians(26.0), math.radians(126.0)
+    assert not logic.check(0.0, 40.0, out, sigma=up, magnitude=down) and logic.sign == 1.0
+    assert not logic.check(1.0, 40.0, out, sigma=-down, magnitude=up)  # down to up: held too
+    assert logic.check(2.0, 40.0, out, sigma=math.radians(100.0), magnitude=down)
+    assert logic.sign == -1.0 and logic.reversals == 1
+
+
 def test_out_of_plane_angle_of_a_turned_velocity():
     """Turning the inertial heading of an equatorial state by d puts the velocity d out of the
     equatorial plane (a hand check: the plane's normal is the pole)."""
