@@ -22,16 +22,21 @@ makes the Hamiltonian nearly linear in ``u`` (the constant-drag optimum is bang-
 then lift up, Lu et al. 2015, "Optimal aerocapture guidance"), which keeps the control law of the
 indirect machinery usable (``K' -> 0`` is its limit).  The margin (10 % by default:
 ``|cos sigma| <= 0.9``, so ``|sin sigma| >= 0.44``) keeps lateral authority at every point of
-the plan; the truth flies ``|sigma| = arccos(u_plan / C_L_trim)``.
+the plan; the truth flies ``|sigma| = arccos(u_plan / C_L_trim)``.  The closed loop's
+predictor-corrector keeps it for the later phases and lets the current phase use the whole
+``C_L_trim`` (:mod:`.npc`: prograde, the relative flow's lower dynamic pressure needs it).
 
-**Status (measured, benchmarks/README.md).**  The design of the trimmed-drag plan is the direct
-method's pass (:meth:`BankControl.design`; the indirect solve finds no starting point), which
-reaches the exit state (28).  The closed loop's re-planner does not yet converge on it (line
-search fails at its first Newton iteration, also for ``plan_K_fraction = 1`` at this trim:
-it follows the tight lift bound and the direct design), so ``--control bank`` at the defaults
-stops with that error.  ``C_L_trim = 1`` with ``plan_K_fraction = 1`` (the vehicle's own
-polar, whose drag falls with the lift: the previous session's plan, an indirect design) flies,
-with the lateral channel below, but misses the design's exit by hundreds of km.
+**Closed loop: the predictor-corrector.**  The design of the trimmed-drag plan is the direct
+method's pass (:meth:`BankControl.design`; the indirect solve finds no starting point),
+nearly bang-bang: lift up to e = 20.98, lift down (a 680 s skim, climbing from 98 to 123
+km), lift up for the last 60 s.  A collocation re-planner cannot follow it (the engine's
+Newton fails at its first iteration: with the control jumping between the bounds the states
+depend on the co-states through the switch locations only, measured last session), so with
+the closed loop (``--law closed-loop``) bank control flies the numerical predictor-corrector
+of :mod:`.npc` (:meth:`BankControl.guide`): the design's structure, its switch energies and
+later levels solved every 2 s on the predicted exit.  That is the only bank closed loop (the
+engine re-plan of the previous session is removed); the open loop and the stored table fly
+their own C_L schedule as the vertical lift.  Measured results are in benchmarks/README.md.
 
 **Trim point.**  The report's exit state (28) is reachable only at moderate trim: the drag of a
 high trim bleeds the energy before the vehicle can climb out.  Measured with the direct method
@@ -73,6 +78,7 @@ import numpy as np
 
 from .._validate import in_range
 from ..config import C_L_TRIM_RANGE, DEFAULT_C_L_TRIM, DEFAULT_PLAN_K_FRACTION
+from .npc import PredictorCorrector
 
 #: Names of the controls (``--control``).
 CONTROLS = ("lift", "bank")
@@ -106,6 +112,8 @@ class BankControl:
     plan_K_fraction : float
         The plan's ``K'/K``, in (0, 1] (module docstring; 1 is the vehicle's own polar, the plan
         of the previous session whose drag falls with its lift).
+    corrector : PredictorCorrector
+        Options of the closed loop's predictor-corrector (:mod:`.npc`).
     """
 
     C_L_trim: float = DEFAULT_C_L_TRIM
@@ -118,6 +126,7 @@ class BankControl:
     lateral_interval_s: float = 1.0
     vertical: str = "lift"
     plan_K_fraction: float = DEFAULT_PLAN_K_FRACTION
+    corrector: PredictorCorrector = dataclasses.field(default_factory=PredictorCorrector)
     name: ClassVar[str] = "bank"
 
     def __post_init__(self) -> None:
@@ -185,6 +194,20 @@ class BankControl:
         return design(self.plan_problem(problem), table_biases=table_biases,
                       direct_fallback=table_biases is None)
 
+    def guide(self, design, law):
+        """The guide of one flight: with the closed loop the predictor-corrector on the
+        design's bang-bang structure (:class:`~aeroassist.guidance.npc.
+        BankPredictorCorrectorGuide`, which sees the navigated *inertial* r, V, gamma and
+        targets the design's inertial exit); any other law flies its own guide, whose C_L is
+        the vertical lift."""
+        if law.name == "closed-loop":
+            from .npc import BankPredictorCorrectorGuide
+
+            return BankPredictorCorrectorGuide(design, law, self)
+        from .laws import context
+
+        return law.guide(context(design, law))
+
     def corridor_rad(self, e: float, e1: float, e2: float) -> float:
         """Half-width of the lateral corridor at energy ``e``, rad (module docstring)."""
         s = min(1.0, max(0.0, (e2 - e) / (e2 - e1)))
@@ -206,10 +229,14 @@ class BankControl:
         return math.acos(max(-1.0, min(1.0, c)))
 
     def bank_acceleration(self, sigma: float, sigma_dot: float, sigma_cmd: float) -> float:
-        """sigma_ddot (rad/s^2) of the rate-and-acceleration-limited bank loop."""
+        """sigma_ddot (rad/s^2) of the rate-and-acceleration-limited bank loop towards
+        ``sigma_cmd`` the short way round (sigma is not wrapped: the truth's state is
+        continuous; its cos and sin are what the equations see)."""
         rate = math.radians(self.max_rate_deg_s)
         acc = math.radians(self.max_accel_deg_s2)
-        err = sigma_cmd - sigma
+        # the short way round (a reversal of a lift-down bank rolls through 180 deg, not
+        # through lift-up): the error wrapped into [-pi, pi)
+        err = (sigma_cmd - sigma + math.pi) % (2.0 * math.pi) - math.pi
         a = abs(err)
         rate_cmd = math.copysign(min(rate, math.sqrt(2.0 * acc * a), a / self.tau_s), err)
         return max(-acc, min(acc, (rate_cmd - sigma_dot) / self.tau_s))
@@ -228,6 +255,7 @@ class BankControl:
             "lateral_interval_s": self.lateral_interval_s,
             "vertical": self.vertical,
             "plan_K_fraction": self.plan_K_fraction,
+            "corrector": self.corrector.describe(),
         }
 
 
@@ -277,8 +305,21 @@ class ReversalLogic:
         """The first sign: the one that turns the velocity towards the plane (+ on it)."""
         self.sign = -1.0 if epsilon > 0.0 else 1.0
 
-    def check(self, t: float, e: float, epsilon: float) -> bool:
-        """Reverse the bank (and return True) when ``sign * epsilon`` leaves the corridor."""
+    def check(self, t: float, e: float, epsilon: float, sigma: float | None = None,
+              magnitude: float | None = None) -> bool:
+        """Reverse the bank (and return True) when ``sign * epsilon`` leaves the corridor.
+
+        With the vehicle's bank angle ``sigma`` and the command's ``magnitude`` (rad), a
+        reversal is held while the vehicle rolls across the horizontal (``|sigma|`` and the
+        magnitude on different sides of 90 deg: at a switch of the vertical lift): reversed
+        there, the short way to the new command passes through the other vertical extreme
+        (measured, dispersed prograde sample 0: a reversal at the dive's lift-up to lift-down
+        switch rolled through lift-up at the bottom of the dive and the vehicle skipped out).
+        """
+        if sigma is not None and magnitude is not None:
+            c = math.cos(sigma)
+            if c * math.cos(magnitude) < 0.0:
+                return False
         if self.sign * epsilon > self.control.corridor_rad(e, self.e1, self.e2):
             self.sign = -self.sign
             self.reversal_times.append(float(t))
