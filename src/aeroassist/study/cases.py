@@ -35,8 +35,11 @@ class SolveOptions:
     direct : bool
         Solve by the direct method too (the cross-check, or the solution itself when the indirect
         method does not apply).
-    warm_method : {"multiple-shooting", "collocation", "shooting"}
+    warm_method : {"auto", "engine", "multiple-shooting", "collocation", "shooting"}
         Indirect method of warm starts (from another case, the direct solution or continuation).
+        ``"auto"``: the compiled engine, with multiple shooting and then collocation if it does
+        not converge (0.07 s CPU per warm solve of the unbounded series against 0.7 s for
+        multiple shooting alone; J the same to 1e-10 relative).
     scratch_method : {"auto", "collocation", "multiple-shooting", "shooting"}
         Indirect method of a solve from the automatic initial guess.
     nodes : int
@@ -61,7 +64,7 @@ class SolveOptions:
 
     indirect: bool = True
     direct: bool = True
-    warm_method: str = "multiple-shooting"
+    warm_method: str = "auto"
     scratch_method: str = "auto"
     nodes: int = 16
     direct_mesh: int = 60

@@ -122,6 +122,41 @@ def time_domain_cost(solution: Solution, *, samples_per_s: float = 20.0,
     )
 
 
+def peak_qdot(solution: Solution) -> float:
+    """The peak heating rate of a solution's pass, W/cm^2, independent of its sampling.
+
+    The largest sample of ``trajectory["qdot_w_cm2"]`` brackets the peak between its
+    neighbours; the maximum of Qdot(e) along the solution's own interpolant (``extra
+    ["costate_of_e"]``: the cubic Hermite through the TPBVP slopes) in that bracket is found
+    by a bounded scalar search to 1e-12 in e.  The sample maximum alone depends on how densely
+    the method samples its output: on the report's case (c2bar = 1) the compiled engine's 416
+    Radau nodes give 83.7761037 against 83.7764157 for multiple shooting's 7,985 samples
+    (3.7e-6 apart); refined, the two give 83.77641591 and 83.77641589 (2.6e-10), and the
+    time-domain re-flight's grid peak 83.7764098.  Without an interpolant, the sample maximum.
+    """
+    from scipy.optimize import minimize_scalar
+
+    from ..dynamics.energy_domain import energy_model
+
+    tr = solution.trajectory
+    e, q = np.asarray(tr["e"], float), np.asarray(tr["qdot_w_cm2"], float)
+    k = int(np.argmax(q))
+    ct = solution.extra.get("costate_of_e")
+    if ct is None or e.size < 3:
+        return float(q[k])
+    em = energy_model(solution.problem)
+    lo, hi = sorted((float(e[max(k - 1, 0)]), float(e[min(k + 1, e.size - 1)])))
+
+    def minus_qdot(x: float) -> float:
+        z = np.asarray(ct(np.atleast_1d(x)), float)
+        # Qdot(rho, V) (eq. 29) depends on the state only; C_L does not enter it
+        return -float(em.path_quantities(np.atleast_1d(x), z[0], z[1], 0.0)["qdot_w_cm2"][0])
+
+    r = minimize_scalar(minus_qdot, bounds=(lo, hi), method="bounded",
+                        options={"xatol": 1e-12})
+    return max(float(q[k]), -float(r.fun))
+
+
 def path_violation(solution: Solution, peak_qdot: float, peak_load: float, peak_qdyn: float,
                    min_altitude: float) -> float:
     """The largest relative excess of a flight's path extremes over the limits of

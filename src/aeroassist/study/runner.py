@@ -7,8 +7,6 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 from ..orbits import impulse_budget
 from ..solvers.result import Solution, SolveError
 from .cases import StudyCase
@@ -20,6 +18,7 @@ from .results import (
     StudyResult,
     TimeDomainCost,
     path_violation,
+    peak_qdot,
     time_domain_cost,
 )
 
@@ -80,6 +79,25 @@ def _run_direct_time(fn, problem, guess) -> Solution:
     return fn(problem, initial_guess=guess, throw=False)
 
 
+#: The compiled engine of the study's indirect solves: 16 output samples per interval besides
+#: its Radau nodes (the collocation polynomials evaluated there), so that the extremes the
+#: study reports from the samples (peak load factor, lowest altitude, C_L range) do not depend
+#: on the mesh.  Measured on c2bar = 1, C_L in [-1, 1] (benchmarks/README.md): at the nodes
+#: alone (521 samples) the peak load factor is 7.05397 against 7.05454 from multiple shooting's
+#: 7,985 samples; with 16 (2,185 samples) 7.0545380 against 7.0545379, for 0.14 s instead of
+#: 0.06 s per solve (multiple shooting: 0.7 s).  J does not depend on the samples.
+_ENGINE_SAMPLES = 16
+
+
+def _engine_options(method: str) -> dict:
+    """The engine's strategy for a study solve by ``method`` (only "auto" and "engine" take it)."""
+    if method not in ("auto", "engine"):
+        return {}
+    from ..solvers.engine import Engine
+
+    return {"opts": Engine(samples=_ENGINE_SAMPLES)}
+
+
 def _call(fn: Callable[[], Solution]) -> tuple[Solution | None, str]:
     """Run a solve; a raised failure becomes a message (a study never stops at one case)."""
     try:
@@ -125,7 +143,9 @@ class _Runner:
                 run.notes.append(f"the reference case {ref} failed, so the heating-rate limit "
                                  f"({100 * frac:g} % of its peak) is undefined; not solved")
                 return self._result(run, t_case, failed_reason="reference case failed")
-            peak = float(np.max(rs.trajectory["qdot_w_cm2"]))
+            # the solution's peak along its interpolant, not its largest sample (which depends
+            # on how densely the method samples its output: see peak_qdot)
+            peak = peak_qdot(rs)
             run.problem = run.problem.replace(limits=dataclasses.replace(
                 run.problem.limits, qdot_max_w_cm2=frac * peak))
             run.notes.append(f"heating-rate limit {frac * peak:.6g} W/cm^2 = {100 * frac:g} % "
@@ -264,7 +284,7 @@ class _CaseRun:
                     self.indirect = self.attempt(
                         "indirect", o.warm_method, f"warm start from {ref}",
                         lambda g=g: solve(pr, method=o.warm_method, guess=g, nodes=o.nodes,
-                                          throw=False))
+                                          throw=False, **_engine_options(o.warm_method)))
                     if self.ok(self.indirect):
                         return
             elif start == "continuation":
@@ -290,14 +310,15 @@ class _CaseRun:
                     self.indirect = self.attempt(
                         "indirect", o.warm_method, "from the direct solution",
                         lambda d=d: solve(pr, method=o.warm_method, guess=d, nodes=o.nodes,
-                                          throw=False))
+                                          throw=False, **_engine_options(o.warm_method)))
                     if self.ok(self.indirect):
                         return
             else:  # "automatic"
                 self.tell("indirect", f"{o.scratch_method} from the automatic initial guess")
                 self.indirect = self.attempt(
                     "indirect", o.scratch_method, "automatic initial guess",
-                    lambda: solve(pr, method=o.scratch_method, nodes=o.nodes, throw=False))
+                    lambda: solve(pr, method=o.scratch_method, nodes=o.nodes, throw=False,
+                                  **_engine_options(o.scratch_method)))
                 if self.ok(self.indirect):
                     return
 
