@@ -452,3 +452,27 @@ def test_a_case_needing_another_lane_is_deferred_and_solved_as_in_order(tmp_path
         assert ([(x.family, x.start) for x in par[name].attempts]
                 == [(x.family, x.start) for x in seq[name].attempts])
     assert par["b"].attempts[0].start == "homotopy from a"
+
+
+def test_the_heating_reference_peak_does_not_depend_on_the_sampling():
+    """The heating-limited case's limit is a fraction of the reference pass's peak Qdot: that
+    peak comes from the solution's interpolant (``peak_qdot``), so the compiled engine's Radau
+    nodes alone (416 samples) and the same solution sampled 16 times per interval (1,744) give
+    the same limit, where their largest samples differ by ~4e-6.  Checked against the
+    time-domain re-flight's peak (an independent integration, 2,000 steps with a parabola
+    through the largest: 7e-8 below)."""
+    from aeroassist.solvers import solve
+    from aeroassist.solvers.engine import Engine
+    from aeroassist.study.results import peak_qdot
+
+    pr = TransferProblem.report_case().replace(limits=PathLimits()).with_cl_bounds(None, None)
+    nodes = solve(pr, opts=Engine(samples=0))
+    dense = solve(pr, method="engine", guess=nodes, opts=Engine(samples=16))
+    assert nodes.method == dense.method == "engine"
+    assert dense.trajectory["e"].size > 3 * nodes.trajectory["e"].size
+    q_nodes, q_dense = (float(np.max(s.trajectory["qdot_w_cm2"])) for s in (nodes, dense))
+    assert abs(q_nodes / q_dense - 1.0) > 1e-6  # the sample maxima depend on the sampling
+    assert peak_qdot(nodes) == pytest.approx(peak_qdot(dense), rel=1e-8)
+    flown = nodes.verification["time_domain_peak_qdot_w_cm2"]
+    assert peak_qdot(nodes) == pytest.approx(flown, rel=2e-7)
+    assert peak_qdot(nodes) >= q_dense >= q_nodes
