@@ -126,13 +126,14 @@ def peak_qdot(solution: Solution) -> float:
     """The peak heating rate of a solution's pass, W/cm^2, independent of its sampling.
 
     The largest sample of ``trajectory["qdot_w_cm2"]`` brackets the peak between its
-    neighbours; the maximum of Qdot(e) along the solution's own interpolant (``extra
-    ["costate_of_e"]``: the cubic Hermite through the TPBVP slopes) in that bracket is found
-    by a bounded scalar search to 1e-12 in e.  The sample maximum alone depends on how densely
-    the method samples its output: on the report's case (c2bar = 1) the compiled engine's 416
-    Radau nodes give 83.7761037 against 83.7764157 for multiple shooting's 7,985 samples
-    (3.7e-6 apart); refined, the two give 83.77641591 and 83.77641589 (2.6e-10), and the
-    time-domain re-flight's grid peak 83.7764098.  Without an interpolant, the sample maximum.
+    neighbours; the maximum of Qdot(e) along the solution's own interpolant
+    (``extra["costate_of_e"]``: the cubic Hermite through the TPBVP slopes) in that bracket is
+    found by a bounded scalar search to 1e-12 in e.  The sample maximum alone depends on how
+    densely the method samples its output: on the report's case (c2bar = 1) the compiled
+    engine's 416 Radau nodes give 83.7761037 against 83.7764157 for multiple shooting's 7,985
+    samples (3.7e-6 apart); refined, the two give 83.77641591 and 83.77641589 (2.6e-10), and
+    the time-domain re-flight's grid peak 83.7764098.  Without an interpolant (the direct
+    method's Solution has none), the sample maximum.
     """
     from scipy.optimize import minimize_scalar
 
