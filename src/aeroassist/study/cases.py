@@ -38,8 +38,9 @@ class SolveOptions:
     warm_method : {"auto", "engine", "multiple-shooting", "collocation", "shooting"}
         Indirect method of warm starts (from another case, the direct solution or continuation).
         ``"auto"``: the compiled engine, with multiple shooting and then collocation if it does
-        not converge (0.07 s CPU per warm solve of the unbounded series against 0.7 s for
-        multiple shooting alone; J the same to 1e-10 relative).
+        not converge (0.13-0.26 s CPU per warm solve of the study, verified, against
+        0.56-0.72 s for multiple shooting; J the same to 4.1e-10 relative: benchmarks/README.md,
+        "Session 5").
     scratch_method : {"auto", "collocation", "multiple-shooting", "shooting"}
         Indirect method of a solve from the automatic initial guess.
     nodes : int
