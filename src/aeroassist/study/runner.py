@@ -85,12 +85,16 @@ def _run_direct_time(fn, problem, guess) -> Solution:
 #: on the mesh.  Measured on c2bar = 1, C_L in [-1, 1] (benchmarks/README.md): at the nodes
 #: alone (521 samples) the peak load factor is 7.05397 against 7.05454 from multiple shooting's
 #: 7,985 samples; with 16 (2,185 samples) 7.0545380 against 7.0545379, for 0.14 s instead of
-#: 0.06 s per solve (multiple shooting: 0.7 s).  J does not depend on the samples.
+#: 0.06 s per solve (multiple shooting: 0.7 s).  J does not depend on the samples.  Warm solves
+#: only: a solve from the automatic guess keeps its defaults (its continuation fallbacks end in
+#: multiple shooting, which takes no engine strategy), so the first case of a series has the
+#: engine's nodes alone, as before.
 _ENGINE_SAMPLES = 16
 
 
 def _engine_options(method: str) -> dict:
-    """The engine's strategy for a study solve by ``method`` (only "auto" and "engine" take it)."""
+    """The engine's strategy for a warm study solve by ``method`` (only "auto" and "engine"
+    take it; with a guess, "auto" drops it before its multiple-shooting fallback)."""
     if method not in ("auto", "engine"):
         return {}
     from ..solvers.engine import Engine
@@ -317,8 +321,7 @@ class _CaseRun:
                 self.tell("indirect", f"{o.scratch_method} from the automatic initial guess")
                 self.indirect = self.attempt(
                     "indirect", o.scratch_method, "automatic initial guess",
-                    lambda: solve(pr, method=o.scratch_method, nodes=o.nodes, throw=False,
-                                  **_engine_options(o.scratch_method)))
+                    lambda: solve(pr, method=o.scratch_method, nodes=o.nodes, throw=False))
                 if self.ok(self.indirect):
                     return
 
