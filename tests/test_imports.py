@@ -46,3 +46,26 @@ def test_continuation_imports_alone():
     code = "import aeroassist.solvers.continuation as c; print(c.continue_to.__name__)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "continue_to"
+
+
+def test_the_figure_workers_import_no_solver():
+    """A study's figure worker unpickles a FigureSpec (Solutions inside) and draws it: that path
+    imports matplotlib and the Solution type, not the solvers, the study or CasADi."""
+    code = ("import sys, aeroassist._figures, aeroassist.solvers.result, aeroassist.problem; "
+            "heavy = ('casadi', 'scipy.integrate', 'aeroassist.solvers.api', "
+            "'aeroassist.solvers.direct', 'aeroassist.study'); "
+            "print(sorted(m for m in heavy if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_the_package_names_are_the_submodules_objects():
+    """``from aeroassist.solvers import ...`` (imported on first use) gives the same objects as
+    the submodules, for every name of ``__all__``."""
+    import importlib
+
+    for name in aeroassist.solvers.__all__:
+        module = importlib.import_module(f"aeroassist.solvers.{aeroassist.solvers._LAZY[name]}")
+        assert getattr(aeroassist.solvers, name) is getattr(module, name), name
+    assert set(aeroassist.solvers.__all__) <= set(dir(aeroassist.solvers))
+    assert set(aeroassist.solvers._LAZY) == set(aeroassist.solvers.__all__)

@@ -463,7 +463,7 @@ def test_the_heating_reference_peak_does_not_depend_on_the_sampling():
     through the largest: 7e-8 below)."""
     from aeroassist.solvers import solve
     from aeroassist.solvers.engine import Engine
-    from aeroassist.study.results import peak_qdot
+    from aeroassist.study.results import min_altitude, peak_qdot
 
     pr = TransferProblem.report_case().replace(limits=PathLimits()).with_cl_bounds(None, None)
     nodes = solve(pr, opts=Engine(samples=0))
@@ -476,3 +476,11 @@ def test_the_heating_reference_peak_does_not_depend_on_the_sampling():
     flown = nodes.verification["time_domain_peak_qdot_w_cm2"]
     assert peak_qdot(nodes) == pytest.approx(flown, rel=2e-7)
     assert peak_qdot(nodes) >= q_dense >= q_nodes
+    # the lowest altitude (the study's table) likewise: nodes and samples differ by ~5e-5 km,
+    # refined they agree; the re-flight's grid minimum is an independent check
+    h_nodes, h_dense = (float(np.min(s.trajectory["altitude_km"])) for s in (nodes, dense))
+    assert h_nodes - h_dense > 1e-5
+    assert min_altitude(nodes) == pytest.approx(min_altitude(dense), abs=1e-6)
+    assert min_altitude(nodes) <= h_dense <= h_nodes
+    assert min_altitude(nodes) == pytest.approx(
+        nodes.verification["time_domain_min_altitude_km"], abs=2e-5)

@@ -1,13 +1,18 @@
 """Solvers of the optimal pass: indirect (shooting, multiple shooting, collocation, continuation)
 and direct (collocation NLP); all return one :class:`~aeroassist.solvers.result.Solution`."""
 
-from .api import METHODS, Auto, automatic_guess, solve
-from .collocation import Collocation, solve_collocation
-from .continuation import continue_to, interpolate_problem
-from .engine import Engine, solve_engine
-from .multiple_shooting import MultipleShooting, solve_multiple_shooting
-from .result import MESSAGES, Solution, SolveError, SolverError, Status
-from .shooting import Shooting, solve_shooting
+# The names below are imported on first use (PEP 562, as in ``aeroassist/__init__.py``), so that
+# importing one submodule (``aeroassist.solvers.result`` for the Solution type: the study's
+# figure workers unpickle solutions and draw them) does not import every solver and CasADi.
+_LAZY = {
+    **dict.fromkeys(("METHODS", "Auto", "automatic_guess", "solve"), "api"),
+    **dict.fromkeys(("Collocation", "solve_collocation"), "collocation"),
+    **dict.fromkeys(("continue_to", "interpolate_problem"), "continuation"),
+    **dict.fromkeys(("Engine", "solve_engine"), "engine"),
+    **dict.fromkeys(("MultipleShooting", "solve_multiple_shooting"), "multiple_shooting"),
+    **dict.fromkeys(("MESSAGES", "Solution", "SolveError", "SolverError", "Status"), "result"),
+    **dict.fromkeys(("Shooting", "solve_shooting"), "shooting"),
+}
 
 __all__ = [
     "MESSAGES",
@@ -30,3 +35,18 @@ __all__ = [
     "solve_multiple_shooting",
     "solve_shooting",
 ]
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'aeroassist.solvers' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

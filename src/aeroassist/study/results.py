@@ -135,27 +135,45 @@ def peak_qdot(solution: Solution) -> float:
     the time-domain re-flight's grid peak 83.7764098.  Without an interpolant (the direct
     method's Solution has none), the sample maximum.
     """
+    return _refined_extreme(solution, "qdot_w_cm2", largest=True)
+
+
+def min_altitude(solution: Solution) -> float:
+    """The lowest altitude of a solution's pass, km, independent of its sampling (as
+    :func:`peak_qdot`: the smallest sample brackets it, a bounded search on the interpolant
+    finds it).  On c2bar = 2, C_L unbounded (solved from the automatic guess, the engine's
+    416 nodes): the nodes give 96.7875551, refined 96.7874950; the engine with 16 samples per
+    interval 96.7875006 and 96.7874951, multiple shooting's 7,985 samples 96.7874959 and
+    96.7874951, the direct method's 301 samples 96.7875005 (benchmarks/README.md, session 5)."""
+    return _refined_extreme(solution, "altitude_km", largest=False)
+
+
+def _refined_extreme(solution: Solution, key: str, *, largest: bool) -> float:
+    """The extreme of the path quantity ``key`` (a function of the state alone: the altitude,
+    Qdot (eq. 29)) along the solution's interpolant, bracketed by its extreme sample."""
     from scipy.optimize import minimize_scalar
 
     from ..dynamics.energy_domain import energy_model
 
     tr = solution.trajectory
-    e, q = np.asarray(tr["e"], float), np.asarray(tr["qdot_w_cm2"], float)
-    k = int(np.argmax(q))
+    e, q = np.asarray(tr["e"], float), np.asarray(tr[key], float)
+    sign = -1.0 if largest else 1.0
+    k = int(np.argmin(sign * q))
     ct = solution.extra.get("costate_of_e")
     if ct is None or e.size < 3:
         return float(q[k])
     em = energy_model(solution.problem)
     lo, hi = sorted((float(e[max(k - 1, 0)]), float(e[min(k + 1, e.size - 1)])))
 
-    def minus_qdot(x: float) -> float:
+    def objective(x: float) -> float:
         z = np.asarray(ct(np.atleast_1d(x)), float)
-        # Qdot(rho, V) (eq. 29) depends on the state only; C_L does not enter it
-        return -float(em.path_quantities(np.atleast_1d(x), z[0], z[1], 0.0)["qdot_w_cm2"][0])
+        # C_L does not enter the altitude or Qdot(rho, V)
+        return sign * float(em.path_quantities(np.atleast_1d(x), z[0], z[1], 0.0)[key][0])
 
-    r = minimize_scalar(minus_qdot, bounds=(lo, hi), method="bounded",
+    r = minimize_scalar(objective, bounds=(lo, hi), method="bounded",
                         options={"xatol": 1e-12})
-    return max(float(q[k]), -float(r.fun))
+    best = sign * float(r.fun)
+    return max(float(q[k]), best) if largest else min(float(q[k]), best)
 
 
 def path_violation(solution: Solution, peak_qdot: float, peak_load: float, peak_qdyn: float,
@@ -339,7 +357,7 @@ class CaseResult:
         out.update({
             "J": float(s.cost),
             "flight_time_s": sm["flight_time_s"],
-            "min_altitude_km": sm["min_altitude_km"],
+            "min_altitude_km": min_altitude(s),
             "peak_qdot_w_cm2": sm["peak_qdot_w_cm2"],
             "peak_load_g": sm["peak_load_g"],
             "max_gamma_deg": sm["max_gamma_deg"],
