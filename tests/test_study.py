@@ -483,4 +483,4 @@ def test_the_heating_reference_peak_does_not_depend_on_the_sampling():
     assert min_altitude(nodes) == pytest.approx(min_altitude(dense), abs=1e-6)
     assert min_altitude(nodes) <= h_dense <= h_nodes
     assert min_altitude(nodes) == pytest.approx(
-        nodes.verification["time_domain_min_altitude_km"], abs=2e-5)
+        nodes.verification["time_domain_min_altitude_km"], abs=1e-6)
