@@ -2,8 +2,8 @@
 
 Apart from :mod:`aeroassist.report` so that the study's figure workers (spawned processes that
 unpickle a :class:`FigureSpec` and call :func:`_render_timed`) import matplotlib, NumPy and
-:mod:`aeroassist.plots` only, not the study and the solvers it imports (~0.8 s CPU less per worker, measured loaded);
-:mod:`aeroassist.report` re-exports these names.
+:mod:`aeroassist.plots` only, not the study and the solvers it imports (~0.8 s CPU less per
+worker, measured on the loaded machine); :mod:`aeroassist.report` re-exports these names.
 """
 
 from __future__ import annotations
