@@ -35,8 +35,12 @@ class SolveOptions:
     direct : bool
         Solve by the direct method too (the cross-check, or the solution itself when the indirect
         method does not apply).
-    warm_method : {"multiple-shooting", "collocation", "shooting"}
+    warm_method : {"auto", "engine", "multiple-shooting", "collocation", "shooting"}
         Indirect method of warm starts (from another case, the direct solution or continuation).
+        ``"auto"``: the compiled engine, with multiple shooting and then collocation if it does
+        not converge (0.13-0.26 s CPU per warm solve of the study, verified, against
+        0.56-0.72 s for multiple shooting; J the same to 4.1e-10 relative: benchmarks/README.md,
+        "Session 5").
     scratch_method : {"auto", "collocation", "multiple-shooting", "shooting"}
         Indirect method of a solve from the automatic initial guess.
     nodes : int
@@ -61,7 +65,7 @@ class SolveOptions:
 
     indirect: bool = True
     direct: bool = True
-    warm_method: str = "multiple-shooting"
+    warm_method: str = "auto"
     scratch_method: str = "auto"
     nodes: int = 16
     direct_mesh: int = 60
