@@ -24,7 +24,8 @@ indirect machinery usable (``K' -> 0`` is its limit).  The margin (10 % by defau
 ``|cos sigma| <= 0.9``, so ``|sin sigma| >= 0.44``) keeps lateral authority at every point of
 the plan; the truth flies ``|sigma| = arccos(u_plan / C_L_trim)``.  The closed loop's
 predictor-corrector keeps it for the later phases and lets the current phase use the whole
-``C_L_trim`` (:mod:`.npc`: prograde, the relative flow's lower dynamic pressure needs it).
+``C_L_trim`` (:mod:`.npc`: prograde, the relative flow's lower dynamic pressure needs it; the
+skim deepens to it when its hold is not enough).
 
 **Closed loop: the predictor-corrector.**  The design of the trimmed-drag plan is the direct
 method's pass (:meth:`BankControl.design`; the indirect solve finds no starting point),
@@ -33,8 +34,9 @@ km), lift up for the last 60 s.  A collocation re-planner cannot follow it (the 
 Newton fails at its first iteration: with the control jumping between the bounds the states
 depend on the co-states through the switch locations only, measured last session), so with
 the closed loop (``--law closed-loop``) bank control flies the numerical predictor-corrector
-of :mod:`.npc` (:meth:`BankControl.guide`): the design's structure, its switch energies and
-later levels solved every 2 s on the predicted exit.  That is the only bank closed loop (the
+of :mod:`.npc` (:meth:`BankControl.guide`): the design's structure, one of its switch
+energies or levels solved every 2 s on the predicted exit (the first switch in the dive, the
+pull-up in the skim, the last level in the pull-up).  That is the only bank closed loop (the
 engine re-plan of the previous session is removed); the open loop and the stored table fly
 their own C_L schedule as the vertical lift.  Measured results are in benchmarks/README.md.
 
@@ -207,6 +209,18 @@ class BankControl:
         from .laws import context
 
         return law.guide(context(design, law))
+
+    def law_options(self, law) -> dict:
+        """The options of ``law`` as flown with this control (montecarlo.json's
+        ``law_options``): with the closed loop, the predictor-corrector's update interval and
+        options replace the law's re-plan interval, which bank control does not use (its
+        density estimator's options are the law's)."""
+        out = dict(law.describe())
+        if law.name == "closed-loop":
+            out["update_interval_s"] = self.corrector.update_interval_s
+            out["flown_by"] = "bank predictor-corrector (guidance/npc.py)"
+            out["corrector"] = self.corrector.describe()
+        return out
 
     def corridor_rad(self, e: float, e1: float, e2: float) -> float:
         """Half-width of the lateral corridor at energy ``e``, rad (module docstring)."""

@@ -396,7 +396,9 @@ def statistics(store: SampleStore, spec: MonteCarloSpec, samples: int | None = N
     n = len(rows)
     out: dict = {
         "law": spec.law.name,
-        "law_options": spec.law.describe(),
+        # what was flown: bank control's closed loop is its corrector (BankControl.law_options)
+        "law_options": (spec.law.describe() if spec.settings.control is None
+                        else spec.settings.control.law_options(spec.law)),
         "samples": n,
         "seed": int(spec.seed),
         "dispersions": spec.dispersions.as_dict(),

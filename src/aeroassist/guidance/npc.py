@@ -10,54 +10,56 @@ trimmed-drag design, :meth:`BankControl.design`: lift up, down, up) -- and solve
 update (``update_interval_s``, 2 s), the few numbers of that structure that make the
 *predicted* exit the design's.
 
-**Unknowns.**  The energies of the switches ahead and the levels of the phases after the first
-that are not passed (the first phase flies the bound of the design).  The current phase's level
-may use the vehicle's whole ``C_L_trim`` (``current_trim_fraction``, 1: ``cos sigma = +-1``); a
-later phase's level is kept within ``reserve * b`` (0.8), so it still has authority both ways
-when it becomes current (at the bound it could correct one way only: the design's skim is at
-``-b``, and a vehicle that drifts up there cannot be pushed down).  Measured: with the current
-phase held at ``b`` too, the prograde nominal flight over the rotating Earth skipped out (the
-relative flow's dynamic pressure is ``(V_rel/V)^2 ~ 0.9`` of the inertial design's, and the
-skim's ``-b`` could not hold the vehicle down: +183 km apogee, 261 of 356 updates failed); with
-``C_L_trim`` it exits at -0.22 km, +0.22 m/s, 2 of 398 updates failed.
-With two or more unknowns the targets are the design's exit speed and flight-path angle; in the
-last phase (one level) the least squares of its apogee and ΔV2 errors (scaled by
-``tol_apogee_km`` and ``tol_delta_v2_km_s``).  Every planned later phase stays within
-``|u| <= reserve * b`` and the design within ``b``: the margin is the plan's reserve.
+**Why one unknown at a time** (measured, session 5, nominal prograde and dispersed samples of
+seed 7).  The predicted apogee is a cliff in the skim's numbers: from one state after the first
+switch, a constant skim level of -0.5 exits at 165 km apogee, -0.3 at 3171 km (a skip); the
+design's 723 km lies on the cliff's face.  The Gauss-Newton corrector of session 4 solved the
+switches and later levels together for the exit speed and flight-path angle, and failed 28-38 %
+of its updates on that face (flying a stale plan); half the dispersed flights skipped out.
+The corrector now solves, in each phase, one number on a monotone residual, bracketed:
+
+* *the dive* (before the first switch): the first switch energy, for the design's apogee with
+  the skim held at only ``reserve * b`` (0.8: 0.36 at the defaults) -- the capture into the
+  skim keeps that margin of lift, since the skim is then flown at ``-reserve * b`` *and* may
+  deepen to the whole ``-C_L_trim`` (``current_trim_fraction``) when the hold is not enough;
+* *the skim*: the last switch energy (the pull-up) for the apogee, a smooth knob, and one
+  secant step per update of the last phase's level for the ΔV2 at that apogee;
+* *the pull-up* (the last phase): its level, for the apogee.
+
+A pass that does not exit counts as too slow, an unbound one as too fast.  An update that does
+not converge returns the best *feasible* command it found (the end of the range nearest the
+root -- the whole lift-up or lift-down --, or, in the dive, the side of the cliff that stays in:
+a late pull-up can still fix a low apogee, nothing fixes a skip), with its
+:class:`~aeroassist.solvers.result.Status` and message; the guide flies it (never the stale
+plan, never an exception).  The later phases keep the plan's margin (``|u| <= b``); the
+current phase may use the whole ``C_L_trim`` (documented deviation, kept from session 4:
+prograde, the relative flow's dynamic pressure ``(V_rel/V)^2 ~ 0.9`` needs it).
 
 **Predictor** (:class:`Predictor`).  The planar equations (7)-(9)
 (:func:`~aeroassist.dynamics.time_domain.planar_rates`, the model written once) of the
-*inertial* state with the trimmed drag, the vertical lift ``C_L_trim cos sigma`` of a modelled
-roll towards each phase's command, and the density of the estimator (the lift closed loop's
-:class:`~aeroassist.guidance.estimation.DensityEstimator`: ``rho_model(h) exp(sum_j P_j
-xi^j)``), from the navigated inertial ``(r, V, gamma)`` and the bank angle at the update.
-Integrated by a fixed-step RK4 (1 s; CasADi-generated C, :func:`~aeroassist.solvers.fast.
-compile_functions`, :data:`CHUNK` steps per call); a switch (an energy) and the exit (the top
-radius, climbing) are each landed on by the RK4 step of the length that reaches it (secant), so
-the predicted exit is a smooth function of the unknowns.  Measured: one prediction of a whole
-pass costs ~1-2 ms CPU and agrees with DOP853 (rtol 1e-11) on the same equations to 0.02 m/s
-and 1.4e-6 rad (``tests/test_bank.py``).
-
-**Corrector** (:func:`correct`).  Gauss-Newton with forward-difference Jacobians: the
-minimum-norm step in scaled unknowns (switches per 0.1 km^2/s^2, levels per 0.05), unknowns at a
-bound that the step pushes out held there, backtracking on the error, a Levenberg-Marquardt step
-when that fails; when Newton fails from the plan, a bisection of the current level (or, in the
-first phase, the next switch) on the sign of the predicted speed error (a pass that does not
-exit counts as too slow) restarts it.  Converged when every scaled error is below 1
-(``tol_V_km_s``, ``tol_gamma_rad``), or in the last phase at the least-squares optimum.  A
-corrector that does not converge returns a failed :class:`Correction` with its
-:class:`~aeroassist.solvers.result.Status` (one table, ``solvers/result.py``) and message; the
-guide records it and flies on the last good plan -- never an exception.
+*inertial* state with the trimmed drag, the vertical lift ``C_L_trim cos sigma`` of the truth's
+rate- and acceleration-limited roll towards each phase's command (state ``(r, V, gamma, sigma,
+sigma_dot)``), the dynamic pressure of the Earth-relative flow (:func:`wind_factor`) and the
+density of the estimator (:class:`~aeroassist.guidance.estimation.DensityEstimator`:
+``rho_model(h) exp(sum_j P_j xi^j)``, its drag modelled at the same relative speed, so ``P``
+is the atmosphere's error, not the rotation's).  Integrated by a fixed-step RK4 (1 s;
+CasADi-generated C, :func:`~aeroassist.solvers.fast.compile_functions`, :data:`CHUNK` steps per
+call); a switch (an energy) and the exit (the top radius, climbing) are each landed on by the
+RK4 step of the length that reaches it (secant).  Measured: one prediction of a whole pass
+costs ~1-2 ms CPU; against DOP853 on the same equations see ``tests/test_bank.py``.  Two
+measured mismatches with the truth were fixed: a roll without the acceleration limit led the
+truth by ~0.5 rad 2 s into the first switch, and a constant density factor for the rotation
+over-predicted the skim's dynamic pressure (both put the predicted vehicle 1.5 km lower than
+the truth 30 s after the switch, where a skim is decided).
 
 **Frames.**  The guidance sees the navigated *inertial* ``(r, V, gamma)`` (the truth converts
-its Earth-relative state, :func:`~aeroassist.guidance.truth.fly`) and its own bank angle; the
-target is the design's inertial exit ((28) read as inertial: its apogee and ΔV2 whatever the
-orbit plane).  The prediction is posed in the non-rotating orbit plane, where the rotation's
-terms vanish; the Earth-relative flow's different dynamic pressure is in the measured drag and
-so in the estimated density factor (as in the lift closed loop, :mod:`.laws`).  Between updates
-the vehicle flies the plan's level of the phase of its measured energy.  Bank reversals (the
-lateral logic, :mod:`.bank`) are not predicted; a reversal in progress is (the bank angle is
-given in the frame of the command's sign).
+its Earth-relative state, :func:`~aeroassist.guidance.truth.fly`) and its own bank angle and
+rate; the target is the design's inertial exit ((28) read as inertial: its apogee and ΔV2
+whatever the orbit plane).  The prediction is posed in the non-rotating orbit plane; the
+rotation enters through :func:`wind_factor`.  Between updates the vehicle flies the plan's
+level of the phase of its measured energy.  Bank reversals (the lateral logic, :mod:`.bank`)
+are not predicted; a reversal in progress is (the bank angle is given in the frame of the
+command's sign).
 """
 
 from __future__ import annotations
@@ -79,6 +81,8 @@ from ..solvers.result import MESSAGES, Status
 from .estimation import DensityEstimator
 from .laws import Guide, UpdateRecord, context
 
+#: dΔV2/d(apogee altitude) at the report's exit (28), km/s per km (the residual's scale).
+DV2_PER_APOGEE_KM = 2.7e-4
 #: RK4 steps per compiled chunk of the predictor.
 CHUNK = 40
 
@@ -94,7 +98,11 @@ class PredictorCorrector:
         entry is 4.8 m/s at the default 1 s, 0.29 m/s at 0.5 s, 0.018 m/s at 0.25 s (against
         DOP853 on the same equations; the skim amplifies it, and it shrinks with the horizon).
     reserve : float
-        The last phase's nominal level as a fraction of the plan bound, in (0, 1].
+        The skim's hold as a fraction of the plan bound, in (0, 1] (module docstring): the
+        first switch is solved with the skim at ``-reserve * b`` and the skim flown there,
+        deepened to ``-current_trim_fraction * C_L_trim`` when the pull-up cannot bring the
+        apogee down.  Measured on seed 7 prograde (samples 0-9): 0.8 exits all ten; 0.6 and
+        1.0 (with the hold at ``-b``) skip some.
     current_trim_fraction : float
         The current phase's level bound as a fraction of ``C_L_trim``, in (0, 1] (default 1:
         the vehicle's whole vertical lift, ``cos sigma = +-1``; the plan's margin stays the
@@ -105,12 +113,11 @@ class PredictorCorrector:
     update_interval_s : float
         Time between corrector updates, s, in (0, 60].
     max_iter, max_iter_first : int
-        Corrector iterations per update and at the first update (from the design's switches),
-        1..200.
-    tol_V_km_s, tol_gamma_rad : float
-        Convergence tolerances of the predicted exit speed and flight-path angle.
-    tol_apogee_km, tol_delta_v2_km_s : float
-        Scales of the last phase's apogee and ΔV2 errors (its least squares).
+        Predictions per update after the first one, and at the first update (from the
+        design's switches), 1..200.
+    tol_apogee_km : float
+        Convergence tolerance of the predicted apogee altitude against the design's, km (0.1
+        km is 0.03 m/s of ΔV2).
     min_time_to_go_s : float
         No update when the plan has less than this to the exit, s.
     t_max_s : float
@@ -121,12 +128,9 @@ class PredictorCorrector:
     reserve: float = 0.8
     current_trim_fraction: float = 1.0
     update_interval_s: float = 2.0
-    max_iter: int = 15
-    max_iter_first: int = 60
-    tol_V_km_s: float = 1e-5
-    tol_gamma_rad: float = 1e-6
-    tol_apogee_km: float = 0.02
-    tol_delta_v2_km_s: float = 1e-5
+    max_iter: int = 12
+    max_iter_first: int = 40
+    tol_apogee_km: float = 0.1
     min_time_to_go_s: float = 5.0
     t_max_s: float = 2000.0
 
@@ -141,9 +145,7 @@ class PredictorCorrector:
             v = getattr(self, name)
             if int(v) != v or not 1 <= v <= 200:
                 raise ValueError(f"npc {name} = {v!r}: must be an integer in 1..200")
-        for name in ("tol_V_km_s", "tol_gamma_rad", "tol_apogee_km", "tol_delta_v2_km_s",
-                     "min_time_to_go_s",
-                     "t_max_s"):
+        for name in ("tol_apogee_km", "min_time_to_go_s", "t_max_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"npc {name} = {getattr(self, name)!r}: must be > 0")
 
@@ -184,18 +186,38 @@ def structure(design, *, min_fraction: float = 0.01):
     return [float(m[0]) for m in merged], [float(m[3]) for m in merged[1:]]
 
 
+def wind_factor(r, V, gamma, omega, inclination_rad):
+    """``(V_rel / V)^2``: the Earth-relative flow's dynamic pressure over the inertial one's.
+
+    The atmosphere turns with the Earth: at radius ``r`` its velocity ``omega x r`` has the
+    component ``omega r cos(gamma) cos(i)`` along the inertial velocity of a vehicle in the
+    plane of inclination ``i``, so ``V_rel^2 = V^2 - 2 V omega r cos(gamma) cos(i) + (omega
+    r)^2 cos^2(phi)``, the last term taken at its mean over the orbit, ``cos^2(phi) = 1 -
+    sin^2(i)/2`` (0.35 % of ``V^2`` at most).  Prograde at 8.7 km/s it is 0.895, and it falls
+    with the speed (0.886 at 8 km/s): a constant density factor fitted to the drag measured
+    early in the pass over-predicts the dynamic pressure of the skim (measured: 1.5 km of
+    altitude in 30 s after the first switch).  Works on floats and CasADi expressions.
+    """
+    wr = omega * r
+    ci = math.cos(inclination_rad)
+    c2 = 1.0 - 0.5 * math.sin(inclination_rad) ** 2
+    cg = ca.cos(gamma) if isinstance(gamma, (ca.SX, ca.MX)) else np.cos(gamma)
+    return 1.0 - 2.0 * wr * cg * ci / V + wr * wr * c2 / (V * V)
+
+
 class Predictor:
     """The compiled planar predictor of one plan problem (module docstring).
 
-    The state is ``x = (r, V, gamma, sigma)``: the inertial (7)-(9) and the bank angle in the
-    frame of the command's sign (the command is a magnitude; a reversal in progress starts from
-    the other side).  The vehicle flies ``C_L_trim`` at ``sigma`` (vertical lift ``C_L_trim cos
-    sigma``, drag ``C_D_trim``), and ``sigma`` rolls towards the command ``arccos(u /
-    C_L_trim)`` of the phase's vertical lift ``u`` at ``rate_max tanh(err / (rate_max
-    tau_p))`` (a smooth model of the truth's rate- and acceleration-limited loop, so a switch
-    costs about the time the roll takes).  ``step(x, h, u, P)`` is one RK4 step of length ``h``
+    The state is ``x = (r, V, gamma, sigma, sigma_dot)``: the inertial (7)-(9) and the bank
+    angle and rate in the frame of the command's sign (the command is a magnitude; a reversal
+    in progress starts from the other side).  The vehicle flies ``C_L_trim`` at ``sigma``
+    (vertical lift ``C_L_trim cos sigma``, drag ``C_D_trim``, the dynamic pressure of
+    :func:`wind_factor`), and ``sigma`` rolls towards the command ``arccos(u / C_L_trim)`` of
+    the phase's vertical lift ``u`` by the truth's loop
+    (:meth:`~aeroassist.guidance.bank.BankControl.bank_acceleration`: rate and acceleration
+    limits, time constant ``tau_s``).  ``step(x, h, u, P)`` is one RK4 step of length ``h``
     (s) with density parameters ``P``; ``chunk`` is :data:`CHUNK` of them, returning every
-    state (4, CHUNK).
+    state (5, CHUNK).
     """
 
     def __init__(self, problem, bank, terms: int, h_ref: float = 110.0,
@@ -212,12 +234,13 @@ class Predictor:
                               S_bar_km2_kg=problem.vehicle.S_bar_km2_kg)
         stand_in = SimpleNamespace(earth=problem.earth, atmosphere=problem.atmosphere,
                                    vehicle=veh, heating=problem.heating)
+        #: the Earth's rotation as the orbit plane sees it (:func:`wind_factor`)
+        self.omega = float(problem.earth.rotation_rad_s)
+        self.inclination_rad = float(problem.orbits.inclination_rad)
         rate_max = math.radians(bank.max_rate_deg_s)
-        # the model's time constant: 1 s puts a 128 deg switch (+-0.45 at trim 0.5) within 1 deg
-        # of its command in 8.7 s, the truth's loop (20 deg/s, 5 deg/s^2) in 9.0 s (measured)
-        tau_p = 1.0
-        self.tau_p = tau_p
-        x = ca.SX.sym("x", 4)
+        acc_max = math.radians(bank.max_accel_deg_s2)
+        tau = bank.tau_s
+        x = ca.SX.sym("x", 5)
         h, u = ca.SX.sym("h"), ca.SX.sym("u")
         P = ca.SX.sym("P", self.terms)
         sigma_cmd = ca.acos(ca.fmin(ca.fmax(u / C_L_trim, -1.0), 1.0))
@@ -228,13 +251,20 @@ class Predictor:
             for j in range(1, self.terms):
                 log_k = log_k + P[j] * xi**j
             lift = C_L_trim * ca.cos(z[3])
-            flight = planar_rates(stand_in, z[0], z[1], z[2], lift, ca.exp(log_k))
-            # the roll: rate-limited and smooth (not the truth's stiff 0.5 s loop, which a
-            # 1 s RK4 step cannot follow and whose kinks would spoil the corrector's
-            # differences): sigma_dot = rate_max tanh(err / (rate_max tau_p)), the short way
+            w = wind_factor(z[0], z[1], z[2], self.omega, self.inclination_rad)
+            flight = planar_rates(stand_in, z[0], z[1], z[2], lift, ca.exp(log_k) * w)
+            # the roll: the truth's rate- and acceleration-limited loop
+            # (BankControl.bank_acceleration), the short way round.  Measured: a model
+            # without the acceleration limit (rolling at the full rate at once) led the truth
+            # by ~0.5 rad two seconds into the first switch and predicted a capture into the
+            # skim that the truth, 1.5 km higher 30 s later, missed (nominal prograde)
             d = sigma_cmd - z[3]
             err = ca.atan2(ca.sin(d), ca.cos(d))
-            return ca.vertcat(*flight, rate_max * ca.tanh(err / (rate_max * tau_p)))
+            a = ca.fabs(err)
+            rate_cmd = ca.sign(err) * ca.fmin(rate_max, ca.fmin(ca.sqrt(2.0 * acc_max * a),
+                                                                a / tau))
+            acc = ca.fmin(ca.fmax((rate_cmd - z[4]) / tau, -acc_max), acc_max)
+            return ca.vertcat(*flight, z[4], acc)
 
         def rk4(z):
             k1 = rates(z)
@@ -368,8 +398,10 @@ def predictor(problem, bank, terms: int) -> Predictor:
 class Correction:
     """One corrector solve: the new ``switches`` and ``levels``, ``status``
     (:class:`~aeroassist.solvers.result.Status`), ``message``, ``nit`` (iterations),
-    ``residual`` (largest scaled exit error), ``evaluations`` (predictions) and the predicted
-    ``exit`` (dict of :meth:`Predictor.predict`, or None)."""
+    ``residual`` (the predicted apogee error over its tolerance), ``evaluations`` (predictions),
+    the predicted ``exit`` (dict of :meth:`Predictor.predict`, or None), the ``unknown`` solved
+    (``"s"`` the first switch energy, ``"u"`` the current level), its ``value`` and the
+    residual's ``slope`` in it (the next update's first secant step)."""
 
     switches: tuple[float, ...]
     levels: tuple[float, ...]
@@ -379,6 +411,9 @@ class Correction:
     residual: float
     evaluations: int
     exit: dict | None
+    unknown: str = ""
+    value: float = math.nan
+    slope: float | None = None
 
     @property
     def converged(self) -> bool:
@@ -386,16 +421,111 @@ class Correction:
         return self.status == Status.SUCCESS
 
 
+def _root(h, x, lo, hi, slope, tol, iters, prefer_low=False):
+    """A root of the increasing ``h`` in ``[lo, hi]`` from ``x`` (the corrector's 1-D solve).
+
+    ``h(v)`` returns ``(value, payload)``; ``-inf`` and ``+inf`` are allowed (a pass that does
+    not exit, an unbound one).  The root is bracketed on the side the sign at ``x`` names
+    (secant steps of ``slope``, else a difference over 2 % of the range, overshooting by half so
+    they bracket), then found by the Illinois method (bisection when an end is infinite).
+
+    Returns
+    -------
+    tuple
+        ``(v, h(v), payload, status, predictions, slope)``: status SUCCESS (``|h| < tol``),
+        INFEASIBLE (no sign change in range: ``v`` is the end nearest the root) or
+        MAX_ITERATIONS (``v`` is the bracket's better end; with ``prefer_low`` its low end,
+        where ``h < 0``: across a cliff -- the skip-out's -- the side from which the target
+        can still be reached).
+    """
+    f, ex = h(x)
+    nit = 1
+    best = (x, f, ex)
+    if abs(f) < tol:
+        return x, f, ex, Status.SUCCESS, nit, slope
+    a = b = None  # (v, f, payload) with f < 0 and f > 0
+    if f < 0:
+        a = best
+    else:
+        b = best
+    width = hi - lo
+    s = slope if slope is not None and slope > 0 and math.isfinite(slope) else None
+    step = None
+    last = best
+    while a is None or b is None:
+        end = lo if a is None else hi
+        if last[0] == end or nit >= iters:
+            break
+        if s is not None and math.isfinite(last[1]):
+            trial = last[0] - 1.5 * last[1] / s
+        else:
+            trial = last[0] + 0.02 * width * (-1.0 if a is None else 1.0)
+        if step is not None and abs(trial - last[0]) < abs(2.0 * step):
+            trial = last[0] + 2.0 * step
+        trial = min(max(trial, lo), hi)
+        step = trial - last[0]
+        ft, ext = h(trial)
+        nit += 1
+        if math.isfinite(ft) and math.isfinite(last[1]) and (ft - last[1]) / step > 0:
+            s = (ft - last[1]) / step
+        last = (trial, ft, ext)
+        if abs(ft) < tol:
+            return trial, ft, ext, Status.SUCCESS, nit, s
+        if ft < 0:
+            a = last
+        else:
+            b = last
+    if a is None or b is None:
+        if (a is None and last[0] != lo) or (b is None and last[0] != hi):
+            return last[0], last[1], last[2], Status.MAX_ITERATIONS, nit, s
+        return last[0], last[1], last[2], Status.INFEASIBLE, nit, s
+    side = 0
+    while nit < iters:
+        (va, fa, _), (vb, fb, _) = a, b
+        if math.isfinite(fa) and math.isfinite(fb):
+            v = vb - fb * (vb - va) / (fb - fa)
+            if not va < v < vb:
+                v = 0.5 * (va + vb)
+        else:
+            v = 0.5 * (va + vb)
+        fv, exv = h(v)
+        nit += 1
+        if math.isfinite(fa) and math.isfinite(fb):
+            s = (fb - fa) / (vb - va)
+        if abs(fv) < tol:
+            return v, fv, exv, Status.SUCCESS, nit, s
+        if fv < 0:
+            a = (v, fv, exv)
+            if side == -1 and math.isfinite(b[1]):
+                b = (b[0], 0.5 * b[1], b[2])
+            side = -1
+        else:
+            b = (v, fv, exv)
+            if side == 1 and math.isfinite(a[1]):
+                a = (a[0], 0.5 * a[1], a[2])
+            side = 1
+        if b[0] - a[0] < 1e-9 * width:
+            break
+    v, fv, exv = a if prefer_low or abs(a[1]) < abs(b[1]) else b
+    return v, fv, exv, Status.MAX_ITERATIONS, nit, s
+
+
 def correct(pred: Predictor, opts: PredictorCorrector, t0, x0, levels, switches, P, *,
             bound: float, target: tuple[float, float, float],
-            max_iter: int | None = None, current_bound: float | None = None) -> Correction:
-    """Solve the unknowns of the structure (module docstring) at ``(t0, x0)``.
+            max_iter: int | None = None, current_bound: float | None = None,
+            slope: float | None = None) -> Correction:
+    """Solve the one unknown of the current phase (module docstring) at ``(t0, x0)``.
 
-    The unknowns are every switch energy ahead and the level of every phase after the first
-    that is not passed (``levels[0]``, the first phase's bound, is fixed).  With two or more
-    the targets are the exit ``(V2, gamma2)``, with one the apogee; the step is the
-    minimum-norm Gauss-Newton step in scaled unknowns (unknowns at a bound that the step pushes
-    out are held there), with backtracking and a Levenberg-Marquardt fallback.
+    Before the last switch the unknown is the last switch energy (the final pull-up), in
+    ``[max(e0, previous switch), e2]``, the earlier switches held and each later lift-down
+    phase held at the plan bound ``-bound`` (its job is to hold the vehicle in the skim; the
+    exit energy is the pull-up's).  In the last phase the unknown is its level, in
+    ``[-current_bound, current_bound]``.  The residual is the predicted apogee altitude minus
+    the design's (a pass that does not exit counts as too slow, an unbound one as too fast); it
+    decreases with the pull-up energy and increases with the level.  When even the latest
+    pull-up is too fast (the skim's hold at ``-bound`` is not enough) the current lift-down
+    phase flies ``-current_bound`` and the pull-up is solved again.  No root in range: the end
+    nearest it is returned, a feasible command, with :attr:`Status.INFEASIBLE`.
 
     Parameters
     ----------
@@ -404,7 +534,7 @@ def correct(pred: Predictor, opts: PredictorCorrector, t0, x0, levels, switches,
     t0 : float
         Time of the update, s.
     x0 : tuple of float
-        The navigated inertial ``(r, V, gamma)``.
+        The navigated inertial ``(r, V, gamma)`` and the bank angle (the predictor's state).
     levels, switches : sequence of float
         The plan to start from: phase levels (n+1) and switch energies (n).
     P : array
@@ -414,9 +544,11 @@ def correct(pred: Predictor, opts: PredictorCorrector, t0, x0, levels, switches,
     target : tuple of float
         ``(V2, gamma2, apogee altitude)`` of the design's inertial exit.
     max_iter : int, optional
-        Iterations (default ``opts.max_iter``).
+        Predictions (default ``opts.max_iter``).
     current_bound : float, optional
         The bound on the current phase's level (default ``bound``).
+    slope : float, optional
+        The residual's slope in the unknown at the previous update (the first secant step).
 
     Returns
     -------
@@ -428,230 +560,131 @@ def correct(pred: Predictor, opts: PredictorCorrector, t0, x0, levels, switches,
     n = len(switches)
     e0 = float(pred.energy(np.asarray(x0, float)))
     k = sum(1 for e in switches if e <= e0)
-    V2, g2, ra2 = target
-    e2 = pred.mu / pred.r_top - 0.5 * V2 * V2  # the exit energy of the target
-    dv22 = circularization_impulse(pred.mu, pred.r_top, V2, g2)
-    # the unknowns: ("s", j) the switch energy j, ("u", j) the level of phase j
-    unknowns = [("s", j) for j in range(k, n)] + [("u", j) for j in range(max(k, 1), n + 1)]
-    scale = np.array([0.1 if kind == "s" else 0.05 for kind, _ in unknowns])
-    fd = 1e-6
-    two = len(unknowns) >= 2
     ev0 = pred.evaluations
-
-    def unpack(theta):
-        sw, lv = list(switches), list(levels)
-        for (kind, j), v in zip(unknowns, theta):
-            if kind == "s":
-                sw[j] = float(v)
-            else:
-                lv[j] = float(v)
-        return sw, lv
-
-    def limits(theta):
-        """Lower and upper bounds of each unknown (switches ordered, after e0, before e2)."""
-        lo, hi = np.empty(theta.size), np.empty(theta.size)
-        sw, _ = unpack(theta)
-        for i, (kind, j) in enumerate(unknowns):
-            if kind == "s":
-                lo[i] = e0 if j == k else sw[j - 1]
-                hi[i] = e2 if j == n - 1 else sw[j + 1]
-            else:  # the current phase may use its bound, a later one keeps the reserve
-                b = cur if j == k else opts.reserve * bound
-                lo[i], hi[i] = -b, b
-        return lo, hi
-
-    def project(theta):
-        th = np.array(theta, float)
-        for i in range(len(unknowns)):  # in order: the switches stay ordered
-            lo, hi = limits(th)
-            th[i] = min(max(th[i], lo[i]), hi[i])
-        return th
-
-    def residual(theta):
-        sw, lv = unpack(theta)
-        ex = pred.predict(t0, x0, lv, sw, P, dt=opts.dt_s, t_max=opts.t_max_s)
-        if ex is None:
-            return None, None
-        if two:
-            F = np.array([(ex["V"] - V2) / opts.tol_V_km_s,
-                          (ex["gamma"] - g2) / opts.tol_gamma_rad])
-        else:  # the last phase: its level, least squares on the apogee and ΔV2
-            F = np.array([(ex["apogee_km"] - ra2) / opts.tol_apogee_km,
-                          (ex["delta_v2"] - dv22) / opts.tol_delta_v2_km_s])
-        if not np.all(np.isfinite(F)):
-            return None, ex
-        return F, ex
-
-    theta = project([switches[j] if kind == "s" else levels[j] for kind, j in unknowns])
-    F, ex = residual(theta)
-    if F is None:
-        # bracketing fallback: the plan's prediction does not exit; scan the first unknown
-        # over its range (the others held) and start from the best exit found
-        # over its range (the others held), the levels first (the current phase's first),
-        # and start from the best exit found
-        order = [i for i, (kind, _) in enumerate(unknowns) if kind == "u"] + \
-            [i for i, (kind, _) in enumerate(unknowns) if kind == "s"]
-        best = None
-        for i in order:
-            lo, hi = limits(theta)
-            for v in np.linspace(lo[i], hi[i], 13):
-                th = theta.copy()
-                th[i] = v
-                th = project(th)
-                Fv, exv = residual(th)
-                if Fv is not None and (best is None
-                                       or np.linalg.norm(Fv) < np.linalg.norm(best[1])):
-                    best = (th, Fv, exv)
-            if best is not None:
-                break
-        if best is not None:
-            theta, F, ex = best
-    if F is None:
-        return Correction(tuple(switches), tuple(levels), Status.INTEGRATION_FAILED,
-                          MESSAGES[Status.INTEGRATION_FAILED] + " (the predicted pass from "
-                          "the last plan does not exit)", 0, math.inf,
-                          pred.evaluations - ev0, ex)
-    def newton(theta, F, ex, iters):
-        """Gauss-Newton from ``theta``: (theta, F, exit, status, iterations, least squares)."""
-        lam = 1e-3
-        least_squares = False
-        status = Status.MAX_ITERATIONS
-        nit = 0
-        while True:
-            if np.max(np.abs(F)) < 1.0:
-                status = Status.SUCCESS
-                break
-            if nit >= iters:
-                break
-            nit += 1
-            J = np.empty((F.size, theta.size))  # per scaled unknown
-            lo, hi = limits(theta)
-            bad = False
-            for i in range(theta.size):
-                h = fd * scale[i]
-                if theta[i] + h > hi[i]:
-                    h = -h  # at an upper bound: difference backwards
-                th = theta.copy()
-                th[i] += h
-                Fi, _ = residual(th)
-                if Fi is None:  # that side does not exit: difference the other way
-                    h = -h
-                    th[i] = theta[i] + h
-                    Fi, _ = residual(th)
-                if Fi is None:
-                    bad = True
-                    break
-                J[:, i] = (Fi - F) / h * scale[i]
-            if bad:
-                status = Status.INTEGRATION_FAILED
-                break
-            # minimum-norm Gauss-Newton step; unknowns held at a bound the step pushes out of
-            held = np.zeros(theta.size, bool)
-            d = np.zeros(theta.size)
-            for _ in range(theta.size):
-                free = ~held
-                d[:] = 0.0
-                if free.any():
-                    d[free] = np.linalg.lstsq(J[:, free], -F, rcond=1e-12)[0]
-                tol = 1e-12 * scale
-                out = ~held & (((theta - lo) < tol) & (d < 0) | ((hi - theta) < tol) & (d > 0))
-                if not out.any():
-                    break
-                held |= out
-            grad = J.T @ F
-            if not two and (abs(d[0]) < 1e-5 or np.linalg.norm(grad)
-                            < 1e-4 * np.linalg.norm(J) * np.linalg.norm(F)):
-                # the last phase's least-squares optimum (one level, two exit conditions): the
-                # closest exit it can reach
-                status = Status.SUCCESS
-                least_squares = True
-                break
-            improved = False
-            alpha = 1.0
-            if np.all(np.isfinite(d)) and np.any(d != 0):
-                for _ in range(10):
-                    trial = project(theta + alpha * d * scale)
-                    Ft, ext = residual(trial)
-                    if Ft is not None and np.linalg.norm(Ft) < (1.0 - 1e-4 * alpha) * \
-                            np.linalg.norm(F):
-                        theta, F, ex = trial, Ft, ext
-                        improved = True
-                        break
-                    alpha *= 0.5
-            if not improved:  # Levenberg-Marquardt: a shorter step nearer the gradient's
-                g, A = J.T @ F, J.T @ J
-                for _ in range(10):
-                    d = -np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-9), g)
-                    trial = project(theta + d * scale)
-                    Ft, ext = residual(trial)
-                    if Ft is not None and np.linalg.norm(Ft) < np.linalg.norm(F):
-                        theta, F, ex = trial, Ft, ext
-                        lam = max(lam / 10.0, 1e-9)
-                        improved = True
-                        break
-                    lam *= 10.0
-            if not improved:
-                if not two and np.linalg.norm(grad) < 1e-2 * np.linalg.norm(J) * np.linalg.norm(F):
-                    status, least_squares = Status.SUCCESS, True  # no step reduces it: optimum
-                    break
-                status = Status.LINE_SEARCH_FAILED
-                break
-        return theta, F, ex, status, nit, least_squares
-
-    def bracket(theta):
-        """Bisection of the primary unknown (the current phase's level, or the next switch in
-        the first phase) on the sign of the predicted exit speed error (no exit counts as too
-        slow), the others held: a start for Newton when it fails from the plan."""
-        i = next((m for m, (kind, j) in enumerate(unknowns) if kind == "u" and j == k), 0)
-        lo_b, hi_b = limits(theta)
-        a_, b_ = lo_b[i], hi_b[i]
-
-        def speed_error(v):
-            th = theta.copy()
-            th[i] = v
-            th = project(th)
-            Fv, exv = residual(th)
-            if exv is None:
-                return -math.inf, th, Fv, exv
-            return exv["V"] - V2, th, Fv, exv
-
-        fa, fb = speed_error(a_)[0], speed_error(b_)[0]
-        if not (fa < 0.0 < fb):
-            return None
-        best = None
-        for _ in range(30):
-            m = 0.5 * (a_ + b_)
-            fm, th, Fm, exm = speed_error(m)
-            if Fm is not None:
-                best = (th, Fm, exm)
-            if fm < 0.0:
-                a_ = m
-            else:
-                b_ = m
-            if abs(fm) < 10.0 * opts.tol_V_km_s:
-                break
-        return best
-
+    ra2 = float(target[2])
+    dv22 = circularization_impulse(pred.mu, pred.r_top, target[0], target[1])
+    tol = opts.tol_apogee_km
     iters = opts.max_iter if max_iter is None else max_iter
-    theta, F, ex, status, nit, least_squares = newton(theta, F, ex, iters)
-    if status != Status.SUCCESS:
-        start = bracket(project([switches[j] if kind == "s" else levels[j]
-                                 for kind, j in unknowns]))
-        if start is not None:
-            t2, F2, ex2, st2, nit2, ls2 = newton(*start, iters)
-            nit += nit2
-            if st2 == Status.SUCCESS or np.linalg.norm(F2) < np.linalg.norm(F):
-                theta, F, ex, status, least_squares = t2, F2, ex2, st2, ls2
-    sw, lv = unpack(theta)
-    res = float(np.max(np.abs(F)))
-    msg = ("converged: the predicted exit meets the tolerances" if status == Status.SUCCESS
-           else MESSAGES[status])
-    if least_squares:
-        msg = ("converged: the last phase's level at its least-squares optimum of the "
-               f"predicted apogee and ΔV2 errors (scaled {res:.3g})")
-    if status != Status.SUCCESS:
-        msg += (f" (predictor-corrector, {nit} iterations, scaled exit error {res:.3g})")
-    return Correction(tuple(sw), tuple(lv), status, msg, nit, res, pred.evaluations - ev0, ex)
+    e2 = pred.mu / pred.r_top - 0.5 * target[0] ** 2
+    # the later lift-down phases hold the skim at the plan bound
+    for j in range(max(k, 1), n):
+        if levels[j] < 0.0:
+            levels[j] = -opts.reserve * bound
+
+    def apogee_error(lv, sw):
+        ex = pred.predict(t0, x0, lv, sw, P, dt=opts.dt_s, t_max=opts.t_max_s)
+        if ex is None:  # no exit: too much drag, too slow
+            return -math.inf, ex
+        return ex["apogee_km"] - ra2, ex  # +inf when unbound: too fast
+
+    if k == 0 and n >= 2:  # the dive: the first switch (into the skim), increasing
+        kind = "s"
+
+        # the switch is solved with the skim held at only reserve * bound and flown at the
+        # bound: the capture into the skim has that margin of lift (the apogee is then the
+        # pull-up's to meet, a smooth knob; the switch is on the skip-out's cliff)
+        weak = [(-opts.reserve * bound if (j >= 1 and u < 0.0) else u)
+                for j, u in enumerate(levels)]
+
+        def h(v):
+            sw = list(switches)
+            sw[0] = v
+            return apogee_error(weak, sw)
+
+        # across the skip-out's cliff keep the side that stays in (a later pull-up can still
+        # correct a low apogee; nothing corrects a skip)
+        v, f, ex, status, nit, s_out = _root(h, min(max(switches[0], e0), switches[1]), e0,
+                                             switches[1], slope, tol, iters, prefer_low=True)
+        switches[0] = value = v
+    elif k < n:  # the skim: the pull-up energy for the apogee, its level for the ΔV2
+        kind = "s"
+        lo_e = max(e0, switches[n - 2] if n >= 2 else e0)
+        hi_e = max(e2, lo_e)
+        s_slope, u_slope = slope if isinstance(slope, tuple) else (None, None)
+        budget = [iters]
+
+        def pull_up(u, lv0):
+            """The pull-up energy meeting the apogee with the last level ``u``, the skim's
+            hold raised to the whole lift-down when it is not enough."""
+            lv = list(lv0)
+            lv[knob] = u
+            total = 0
+            while True:
+                def h(v, lv=tuple(lv)):
+                    sw = list(switches)
+                    sw[n - 1] = -v
+                    return apogee_error(list(lv), sw)
+
+                v, f, ex, status, nit, s_out = _root(
+                    h, -min(max(switches[n - 1], lo_e), hi_e), -hi_e, -lo_e, s_slope, tol,
+                    max(budget[0] - total, 1))
+                total += nit
+                if (status == Status.INFEASIBLE and f > 0 and k >= 1 and lv[k] < 0.0
+                        and lv[k] > -cur + 1e-12 and total < budget[0]):
+                    lv[k] = -cur  # the hold is not enough: the whole lift-down
+                    continue
+                break
+            budget[0] -= total
+            return -v, lv, f, ex, status, total, s_out
+
+        def dv2_of(ex):
+            if ex is None or not math.isfinite(ex["delta_v2"]):
+                return math.inf
+            return (ex["delta_v2"] - dv22) / DV2_PER_APOGEE_KM
+
+        knob = n
+        u0 = levels[n]
+        sv, lv, f, ex, status, nit, s_new = pull_up(u0, levels)
+        g0 = dv2_of(ex)
+        best = (abs(g0) if status == Status.SUCCESS else math.inf, sv, lv, f, ex, status)
+        u_new = u_slope
+        sign = 1.0 if u0 >= 0.0 else -1.0
+        u_lo, u_hi = (-bound, cur) if sign > 0 else (-cur, bound)
+        if status == Status.SUCCESS and abs(g0) > tol and math.isfinite(g0) and budget[0] > 2:
+            # one secant step of the last level on the ΔV2 (at the matched apogee); the
+            # closed loop repeats it every update
+            ds = u_slope if u_slope is not None and u_slope != 0.0 else None
+            if ds is None:
+                u1 = u0 + (0.02 if u0 < u_hi - 0.02 else -0.02)
+            else:
+                u1 = u0 - g0 / ds
+            u1 = min(max(u1, u_lo), u_hi)
+            if u1 != u0:
+                sv1, lv1, f1, ex1, st1, nit1, s1 = pull_up(u1, levels)
+                nit += nit1
+                g1 = dv2_of(ex1)
+                if st1 == Status.SUCCESS and math.isfinite(g1):
+                    if g1 != g0:
+                        u_new = (g1 - g0) / (u1 - u0)
+                    if abs(g1) < best[0]:
+                        best = (abs(g1), sv1, lv1, f1, ex1, st1)
+                        s_new = s1
+        _, sv, lv, f, ex, status = best
+        levels = lv
+        switches[n - 1] = sv
+        value = sv
+        s_out = (s_new, u_new)
+    else:  # the last phase: its level for the apogee
+        kind = "u"
+
+        def h(v):
+            lv = list(levels)
+            lv[k] = v
+            return apogee_error(lv, switches)
+
+        v, f, ex, status, nit, s_out = _root(h, min(max(levels[k], -cur), cur), -cur, cur,
+                                             slope if not isinstance(slope, tuple) else None,
+                                             tol, iters)
+        levels[k] = v
+        value = v
+    if status == Status.SUCCESS:
+        msg = "converged: the predicted apogee meets the tolerance"
+    else:
+        what = "pull-up energy" if kind == "s" else "level"
+        msg = (MESSAGES[status] + f" (predictor-corrector, {nit} predictions, the {what} "
+               f"{value:.4g} misses the design's apogee by {f:.4g} km: flying it)")
+    return Correction(tuple(switches), tuple(levels), status, msg, nit, abs(f) / tol,
+                      pred.evaluations - ev0, ex, kind, float(value), s_out)
 
 
 class BankPredictorCorrectorGuide(Guide):
@@ -677,8 +710,7 @@ class BankPredictorCorrectorGuide(Guide):
         self.signs = signs
         # the first phase at the bound; the later ones at reserve * bound (their levels become
         # the corrector's unknowns once the switches before them are passed)
-        levels = [s * self.bound * (1.0 if i == 0 else opts.reserve)
-                  for i, s in enumerate(signs)]
+        levels = [s * self.bound for s in signs]
         self.levels = tuple(levels)
         self.switches = tuple(self.design_switches)
         self.pred = predictor(problem, bank, law.density_terms)
@@ -691,14 +723,20 @@ class BankPredictorCorrectorGuide(Guide):
         self.t_exit = float(design.t[-1])
         self.last: Correction | None = None
         self._guess = (self.levels, self.switches)
+        self._slopes: dict[int, float] = {}
         #: (sigma, sigma_dot) of the vehicle at the update times the sign of the current
         #: command (the reversal logic's), rad, rad/s: set by the truth (the guidance knows its
         #: own attitude); None at entry
         self.bank_state: tuple[float, float] | None = None
 
     def measure(self, t, r, V, C_L, drag_accel):
-        """Drag measurements for the density estimator."""
-        self._est.add(t, r, V, C_L, drag_accel)
+        """Drag measurements for the density estimator, modelled at the Earth-relative speed
+        of :func:`wind_factor` (the predictor applies the same factor), so the estimated
+        factor is the atmosphere's, not the rotation's."""
+        gamma = 0.0  # the skim's; cos(gamma) > 0.99 where the drag is measured
+        w = wind_factor(np.asarray(r, float), np.asarray(V, float), gamma, self.pred.omega,
+                        self.pred.inclination_rad)
+        self._est.add(t, r, np.asarray(V, float) * np.sqrt(w), C_L, drag_accel)
 
     def _update(self, t, r, V, gamma) -> None:
         if self.t_exit - t < self.opts.min_time_to_go_s:
@@ -714,23 +752,32 @@ class BankPredictorCorrectorGuide(Guide):
             # magnitude it commands; a reversal in progress starts on the other side)
             sigma, rate = self.bank_state
             sigma = (sigma + math.pi) % (2.0 * math.pi) - math.pi
-        x0 = (r, V, gamma, sigma)
-        del rate  # the model's roll has no rate state
+        x0 = (r, V, gamma, sigma, rate)
         c = correct(self.pred, self.opts, t, x0, lv, sw, P, bound=self.bound,
                     target=self.target,
                     current_bound=self.opts.current_trim_fraction * self.bank.C_L_trim,
-                    max_iter=self.opts.max_iter_first if first else self.opts.max_iter)
+                    max_iter=self.opts.max_iter_first if first else self.opts.max_iter,
+                    slope=self._slopes.get(self._phase_key(c_e := self.energy(r, V))))
         h = r - self.ctx.rE
         self.records.append(UpdateRecord(
-            t=float(t), e=self.energy(r, V), altitude_km=float(h),
+            t=float(t), e=c_e, altitude_km=float(h),
             params=tuple(float(x) for x in P), density_factor=float(self._est.factor(P, h)),
             converged=c.converged, status=int(c.status), message=c.message, nit=c.nit,
             residual=c.residual, exit_mode="predictor-corrector", steps=c.evaluations,
-            kept_last_plan=not c.converged, time_s=time.perf_counter() - started))
-        if c.converged:
-            self.switches, self.levels, self.last = c.switches, c.levels, c
+            kept_last_plan=False, time_s=time.perf_counter() - started))
+        # converged or not, the corrector's plan is flown: a failed solve returns the best
+        # feasible command it found (the bound nearest the root, or the bracket's better end),
+        # never worse than the stale plan, whose prediction it started from
+        self.switches, self.levels, self.last = c.switches, c.levels, c
+        if c.exit is not None:
             self.t_exit = float(c.exit["t"])
-            self._guess = (c.levels, c.switches)  # a failed update changes nothing
+        self._guess = (c.levels, c.switches)
+        if c.slope is not None:
+            self._slopes[self._phase_key(c_e)] = c.slope
+
+    def _phase_key(self, e: float) -> int:
+        """The phase of energy e in the current plan (the slopes' key)."""
+        return sum(1 for s in self.switches if e >= s)
 
     def start(self, t, r, V, gamma):
         """The first correction, at entry."""
