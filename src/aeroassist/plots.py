@@ -117,64 +117,6 @@ def _limits(sol: Solution) -> dict[str, list[tuple[float, str]]]:
     return out
 
 
-def _reuse_tick_boxes(axes) -> None:
-    """Let each axis of ``axes`` place its label with the tick-label boxes its draw has just
-    measured, instead of measuring them again.
-
-    ``matplotlib.axis.Axis.draw`` (3.x) updates the ticks and measures their labels' boxes,
-    draws the ticks, then places the axis label by ``_get_tick_boxes_siblings``, which updates
-    the ticks and measures the same boxes a second time (the siblings are the axis itself
-    unless ``Figure.align_labels`` grouped it with others): ~20 % of drawing a trajectory
-    figure, PNG and SVG alike.  Here, during a draw only, the boxes of the first measurement
-    are handed to the label placement once (then dropped), so the picture is the same (the
-    study's PNG and SVG files are byte-identical with and without this); any other call, or a
-    figure whose labels are aligned across axes, goes to matplotlib's own code.  Skipped where
-    this matplotlib lacks the private methods.
-    """
-    for ax in axes:
-        for axis in (ax.xaxis, ax.yaxis):
-            if (hasattr(axis, "_get_ticklabel_bboxes") and hasattr(axis, "_get_tick_boxes_siblings")
-                    and not isinstance(axis.__dict__.get("draw"), _BoxReuse)):
-                _BoxReuse(axis)
-
-
-class _BoxReuse:
-    """The per-axis state and wrappers of :func:`_reuse_tick_boxes` (a class, not closures, so
-    that a figure stays picklable)."""
-
-    def __init__(self, axis) -> None:
-        self.axis, self.drawing, self.boxes = axis, False, None
-        axis.draw = self
-        axis._get_ticklabel_bboxes = self.ticklabel_bboxes
-        axis._get_tick_boxes_siblings = self.tick_boxes_siblings
-
-    def __call__(self, renderer, *args, **kwargs):
-        """The axis's draw, with the boxes kept for its label placement."""
-        self.drawing, self.boxes = True, None
-        try:
-            return type(self.axis).draw(self.axis, renderer, *args, **kwargs)
-        finally:
-            self.drawing, self.boxes = False, None
-
-    def ticklabel_bboxes(self, ticks, renderer):
-        """matplotlib's measurement, remembered while drawing."""
-        out = type(self.axis)._get_ticklabel_bboxes(self.axis, ticks, renderer)
-        if self.drawing:
-            self.boxes = (renderer, out)
-        return out
-
-    def tick_boxes_siblings(self, renderer):
-        """The boxes just measured in this draw (once), else matplotlib's own code."""
-        axis = self.axis
-        got, self.boxes = self.boxes, None
-        groups = axis.figure._align_label_groups
-        name = axis._get_axis_name()
-        alone = name in groups and list(groups[name].get_siblings(axis.axes)) == [axis.axes]
-        if self.drawing and got is not None and got[0] is renderer and alone:
-            return list(got[1][0]), list(got[1][1])
-        return type(axis)._get_tick_boxes_siblings(axis, renderer)
-
-
 def _emptied(fig: Figure, key: tuple) -> np.ndarray | None:
     """The axes of ``fig``, an earlier :func:`trajectory_figure` of the same layout ``key``,
     with every artist drawn into them removed and their scaling reset (None if ``fig`` has
@@ -250,7 +192,6 @@ def trajectory_figure(curves: Sequence[Curve], *, x: str = "t", title: str = "",
                               bottom=(0.62 + 0.2 * legend_rows) / height,
                               top=1.0 - 0.5 / height, wspace=0.36, hspace=0.1)
         axes = np.asarray(gs.subplots(sharex=True, squeeze=False)).ravel()
-        _reuse_tick_boxes(axes)
         fig._aeroassist_layout, fig._aeroassist_axes = key, axes
     drawn: dict[str, list[tuple[float, str, str]]] = {}
     for c in curves:
@@ -344,7 +285,6 @@ def altitude_speed_figure(curves: Sequence[Curve], *, title: str = "") -> Figure
     rows = math.ceil((len(curves) + 3) / ncol)  # the curves and the entry, exit, lowest marks
     fig = Figure(figsize=(6.4, 4.4 + 0.17 * rows), layout="constrained")
     ax = fig.subplots()
-    _reuse_tick_boxes([ax])
     marked = False
     for c in curves:
         tr = c.solution.trajectory
