@@ -53,6 +53,10 @@ _LIMITERS: dict = {}
 #: (:class:`HeatRateLimiter`) and of the flight-path angle's to the limiter's floor.
 LIMITER_TAU_Q_S = 2.0
 LIMITER_TAU_GAMMA_S = 2.0
+#: The window of the limiter's local density fit (:meth:`EngineClosedLoopGuide._local_density`):
+#: the measurements of the last LIMITER_WINDOW_S seconds, at most LIMITER_WINDOW_POINTS.
+LIMITER_WINDOW_S = 2.0
+LIMITER_WINDOW_POINTS = 64
 
 
 def engine_design(design):
@@ -112,6 +116,9 @@ class HeatRateLimiter:
 
         problem = design.plan_problem
         self.cap = float(cap_w_cm2)
+        # the limiter flies C_L up to the vehicle's bound, never past it (unbounded: inf)
+        hi = problem.vehicle.C_L_max
+        self.cl_max = math.inf if hi is None else float(hi)
         self.mu = problem.earth.mu_km3_s2
         self.S_bar = problem.vehicle.S_bar_km2_kg
         self.rE = problem.earth.radius_km
@@ -151,7 +158,8 @@ class HeatRateLimiter:
         lm = V * (g_min - gamma) / LIMITER_TAU_GAMMA_S \
             + (self.mu / (r * r) - V * V / r) * math.cos(gamma)
         cl = lm / (0.5 * k * rho * V * V * self.S_bar)
-        return max(cl_plan, cl)
+        # within the bounds: the plan's C_L already is (it is solved with them)
+        return max(cl_plan, min(cl, self.cl_max))
 
 
 def _lerp(values: list, x: float) -> float:
@@ -197,6 +205,12 @@ class EngineClosedLoopGuide(Guide):
         self._limiter = None if law.heating_limit is None else heat_rate_limiter(
             ctx.design, law.heating_limit, law.heating_margin)
         self.limited = 0  # control evaluations where the limiter's C_L was flown
+        # the limiter's own density: the latest measured drag (law.heating_estimate), handed
+        # over by the truth every measure_interval_s; None until the first measurement
+        self.measure_interval_s = None
+        self._local = None
+        if self._limiter is not None and law.heating_estimate == "measured":
+            self.measure_interval_s = law.heating_measure_interval_s
         self._set_plan(engine_design(ctx.design))
 
     def _set_plan(self, sol) -> None:
@@ -205,8 +219,33 @@ class EngineClosedLoopGuide(Guide):
         self._e, self._cl, self._t = tr["e"], tr["C_L"], tr["t"]
 
     def measure(self, t, r, V, C_L, drag_accel):
-        """Drag measurements for the density estimator."""
+        """Drag measurements for the density estimator (and the heat-rate limiter's local
+        density, :meth:`_local_density`)."""
         self._est.add(t, r, V, C_L, drag_accel)
+        if self.measure_interval_s is not None:
+            self._local_density()
+
+    def _local_density(self) -> None:
+        """The limiter's log density factor at the latest measurement and its altitude slope:
+        a straight line ``log k = a + s (h - h_last)`` fitted to the measurements of the last
+        :data:`LIMITER_WINDOW_S` seconds (the accelerometer noise, 10 micro-g against >= 0.05 g,
+        is averaged over them; the slope is the local d ln rho/dh the fit over the whole pass
+        cannot follow), the fit's slope while they span less than 0.1 km."""
+        t, h, y = self._est.latest(LIMITER_WINDOW_POINTS)
+        if t.size == 0:
+            return
+        keep = t >= t[-1] - LIMITER_WINDOW_S
+        t, h, y = t[keep], h[keep], y[keep]
+        dh = h - h[-1]
+        P = self._Pl
+        slope = sum(j * p * ((h[-1] - self._est.h_ref) / self._est.h_scale) ** (j - 1)
+                    for j, p in enumerate(P) if j) / self._est.h_scale
+        if t.size >= 3 and float(np.ptp(h)) > 0.1:
+            A = np.vstack([np.ones_like(dh), dh]).T
+            a, slope = (float(v) for v in np.linalg.lstsq(A, y, rcond=None)[0])
+        else:
+            a = float(np.mean(y - slope * dh))
+        self._local = (a, slope, float(h[-1]))
 
     def _replan(self, t, r, V, gamma) -> None:
         e = self.energy(r, V)
@@ -252,9 +291,13 @@ class EngineClosedLoopGuide(Guide):
             cl = float(np.interp(e, self._e, self._cl))
             if self._limiter is None:
                 return cl
-            # the estimator's factor k(h) (DensityEstimator.factor, inline)
-            xi = (x[0] - self.ctx.rE - self._est.h_ref) / self._est.h_scale
-            k = math.exp(sum(p * xi ** j for j, p in enumerate(self._Pl)))
+            loc = self._local
+            if loc is None:
+                # the estimator's factor k(h) (DensityEstimator.factor, inline)
+                xi = (x[0] - self.ctx.rE - self._est.h_ref) / self._est.h_scale
+                k = math.exp(sum(p * xi ** j for j, p in enumerate(self._Pl)))
+            else:  # the latest measured factor, carried to the current altitude
+                k = math.exp(loc[0] + loc[1] * (x[0] - self.ctx.rE - loc[2]))
             c = self._limiter.command(x[0], x[1], x[2], k, cl)
             self.limited += c > cl
             return c

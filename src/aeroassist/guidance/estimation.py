@@ -79,6 +79,13 @@ class DensityEstimator:
         self._h.extend((r[ok] - self._rE).tolist())
         self._y.extend(np.log(D[ok] / model[ok]).tolist())
 
+    def latest(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The last ``n`` measurements used: times (s), altitudes (km) and log density ratios
+        ``log(D_meas / D_model)`` (the heat-rate limiter's local density, not the fit)."""
+        n = min(int(n), len(self._y))
+        sl = slice(len(self._y) - n, None)
+        return (np.asarray(self._t[sl]), np.asarray(self._h[sl]), np.asarray(self._y[sl]))
+
     @property
     def count(self) -> int:
         """Number of drag measurements used so far."""

@@ -212,6 +212,8 @@ class ClosedLoop:
     replanner: str = "engine"
     heating_limit: float | None = None
     heating_margin: float = 0.08
+    heating_estimate: str = "measured"
+    heating_measure_interval_s: float = 1.0
     name: ClassVar[str] = "closed-loop"
 
     def __post_init__(self) -> None:
@@ -235,6 +237,12 @@ class ClosedLoop:
                 raise ValueError("heating_limit: only with replanner='engine'")
         if not 0.0 <= self.heating_margin < 0.5:
             raise ValueError(f"heating_margin = {self.heating_margin!r}: must be in [0, 0.5)")
+        if self.heating_estimate not in ("measured", "fit"):
+            raise ValueError(f"heating_estimate = {self.heating_estimate!r}: must be "
+                             f"'measured' or 'fit'")
+        if not 0.05 <= self.heating_measure_interval_s <= 60.0:
+            raise ValueError(f"heating_measure_interval_s = {self.heating_measure_interval_s!r}:"
+                             f" must be in [0.05, 60] s")
 
     def guide(self, ctx: GuidanceContext) -> Guide:
         """The guide of one flight (re-planning from the current state)."""
@@ -253,7 +261,10 @@ class ClosedLoop:
                "max_iter": self.max_iter, "homotopy_budget": self.homotopy_budget,
                "replanner": self.replanner}
         if self.heating_limit is not None:  # (absent: the stores made before it still match)
-            out.update(heating_limit=self.heating_limit, heating_margin=self.heating_margin)
+            out.update(heating_limit=self.heating_limit, heating_margin=self.heating_margin,
+                       heating_estimate=self.heating_estimate)
+            if self.heating_estimate == "measured":
+                out["heating_measure_interval_s"] = self.heating_measure_interval_s
         return out
 
 

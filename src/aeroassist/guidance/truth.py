@@ -472,6 +472,9 @@ def fly(design: GuidanceDesign, law, dispersion: Dispersion = NOMINAL, *,
     segment = dt_update if bank is None else (
         bank.lateral_interval_s if dt_update is None else min(dt_update,
                                                               bank.lateral_interval_s))
+    m = getattr(guide, "measure_interval_s", None)  # a guide that measures between updates
+    if m is not None:  # (the heat-rate limiter's measured density: shorter segments)
+        segment = m if segment is None else min(segment, m)
     next_update = math.inf if dt_update is None else dt_update
     while t < settings.t_max_s:
         t_end = settings.t_max_s if segment is None else min(t + segment, next_update,
