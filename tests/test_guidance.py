@@ -326,8 +326,8 @@ def test_rotating_design_predicts_its_heating_two_ways(report_problem):
 def test_heat_rate_limiter_holds_a_dispersed_flight_under_the_limit(report_problem):
     """Issue 10: a dispersed flight (seed 7, sample 16, navigation errors, equatorial
     prograde) whose unlimited closed loop peaks over 1.1 x the design's peak as the vehicle sees
-    it (measured 1.102 x) flies under it with ``heating_limit=1.1`` (measured 1.036 x, cap
-    1.1 x 0.92), to the same exit.  The peaks are measured two ways: the flight's own figure
+    it (measured 1.102 x) flies under it with ``heating_limit=1.1`` (measured 0.981 x with the
+    measured-drag limiter, 1.036 x with the old fit-fed one; cap 1.1 x 0.92), to the same exit.  The peaks are measured two ways: the flight's own figure
     and (29) recomputed here from the trajectory with the truth's atmosphere and the
     Earth-relative speed."""
     from aeroassist.guidance.navigation import NavigationModel
@@ -348,6 +348,86 @@ def test_heat_rate_limiter_holds_a_dispersed_flight_under_the_limit(report_probl
         assert float(np.max(q)) == pytest.approx(fl.peak_qdot_w_cm2, rel=2e-3)
         peaks[lim] = fl.peak_qdot_w_cm2 / ref
     assert peaks[None] > 1.1 > 1.05 > peaks[1.1]
+
+
+def test_heat_rate_limiter_reads_the_measured_drag_between_updates(report_problem):
+    """Issue 10, session 5: seed 7 sample 227 (navigation errors, prograde), one of the six
+    that missed 1.1 x on every orbit: its true density rises from 0.58 to 0.85 x between 100
+    and 95 km, within one 5 s update.  With the limiter's density from the estimator's fit
+    (``heating_estimate="fit"``, refreshed at the updates) the flight peaks at 1.136 x the
+    design's; with the latest measured drag, handed over every 1 s, 1.017 x (cap 1.012 x).
+    Regression values of this test's flights (as ``aeroassist guide
+    --law closed-loop --model full --seed 7 --sample 227 --nav errors --heating-limit 1.1
+    --json``)."""
+    from aeroassist.guidance.navigation import NavigationModel
+
+    d = design(report_problem, rotating=True)
+    ref = design_heating(d).peak_relative_w_cm2
+    disp = DispersionModel(nav=NavigationModel()).sample_index(7, 227)
+    peaks = {}
+    for est in ("fit", "measured"):
+        law = ClosedLoop(heating_limit=1.1, heating_estimate=est)
+        fl = fly(d, law, disp, settings=TruthSettings(model="full"))
+        assert fl.outcome == "exit" and fl.failed_updates == 0
+        assert abs(fl.delta_v2_error_km_s) < 2e-3
+        peaks[est] = fl.peak_qdot_w_cm2 / ref
+    assert peaks["fit"] == pytest.approx(1.136, abs=2e-3)
+    assert peaks["measured"] == pytest.approx(1.017, abs=2e-3)
+    # the limiter off, or on the fit: the truth's segments are the updates' (bit for bit the
+    # flights before session 5); measured: a segment every heating_measure_interval_s
+    ctx = context(d, ClosedLoop())
+    assert ClosedLoop().guide(ctx).measure_interval_s is None
+    law = ClosedLoop(heating_limit=1.1, heating_estimate="fit")
+    assert law.guide(context(d, law)).measure_interval_s is None
+    law = ClosedLoop(heating_limit=1.1)
+    assert law.guide(context(d, law)).measure_interval_s == 1.0
+
+
+def test_heat_rate_limiter_stays_within_the_C_L_bounds(report_problem):
+    """The limiter raises C_L above the plan's up to the vehicle's C_L_max, never past it:
+    at 75 km, 8.5 km/s, gamma -3 deg and a 1.5 x density the unbounded limiter asks for more
+    than 1.2 (measured 12.1); with C_L in [-1, 1.2] it flies 1.2.  Far below the cap (110 km,
+    9.8 km/s: 45 W/cm^2 against 75.6) both fly the plan's C_L."""
+    from aeroassist.guidance.engine_guide import HeatRateLimiter
+
+    d = design(report_problem, rotating=True)
+    bounded = dataclasses.replace(d, model=d.plan_problem.with_cl_bounds(-1.0, 1.2))
+    cap = 1.012 * design_heating(d).peak_relative_w_cm2
+    free, lim = HeatRateLimiter(d, cap), HeatRateLimiter(bounded, cap)
+    assert free.cl_max == math.inf and lim.cl_max == 1.2
+    rE = report_problem.earth.radius_km
+    state = (rE + 75.0, 8.5, math.radians(-3.0), 1.5)
+    assert free.heat_rate(*state[:2], state[3])[0] > cap
+    assert free.command(*state, 0.3) > 1.2
+    assert lim.command(*state, 0.3) == 1.2
+    assert lim.command(*state, 1.1) == 1.2
+    high = (rE + 110.0, 9.8, math.radians(-5.0), 1.0)
+    assert free.heat_rate(*high[:2], 1.0)[0] < 0.7 * cap
+    assert free.command(*high, 0.3) == lim.command(*high, 0.3) == 0.3
+
+
+def test_heating_limit_cli_defaults_and_edges(capsys):
+    """``--heating-limit``: on at 1.1 by default with --model full, lift control and the closed
+    loop; ``off`` turns it off; the planar report world and the bank channel refuse a RATIO
+    (one line, exit 2)."""
+    import argparse
+
+    from aeroassist.cli.guide import _guidance_law
+
+    assert main(["guide", "--law", "closed-loop", "--heating-limit", "1.1"]) == 2
+    assert main(["montecarlo", "--law", "closed-loop", "--samples", "2", "--model", "full",
+                 "--control", "bank", "--heating-limit", "1.1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("aeroassist: error:") == 2 and "Traceback" not in err
+    assert "--heating-limit: only with --model full" in err
+    assert "--heating-limit: only with --control lift" in err
+    ns = argparse.Namespace(law="closed-loop", model="full", control="lift",
+                            heating_limit=None, update_interval=5.0)
+    assert _guidance_law(ns).heating_limit == 1.1
+    for change in ({"heating_limit": "off"}, {"model": "planar"}, {"control": "bank"}):
+        assert _guidance_law(argparse.Namespace(**{**vars(ns), **change})).heating_limit is None
+    assert _guidance_law(argparse.Namespace(**{**vars(ns), "heating_limit": 1.2})) \
+        .heating_limit == 1.2
 
 
 def test_low_density_flight_exits_with_the_rotating_design(report_problem):

@@ -27,6 +27,14 @@ from ._common import (
 )
 
 GUIDANCE_LAWS = ("open-loop", "stored", "closed-loop")
+#: The heat-rate limiter's default with --model full, lift control and the closed loop: the
+#: issue's 1.1 x the design's peak (benchmarks/README.md, "Lift control: heating").
+DEFAULT_HEATING_LIMIT = 1.1
+
+
+def _heating_limit_arg(text: str):
+    """argparse type of --heating-limit: a finite number or ``off``."""
+    return "off" if text.strip().lower() == "off" else finite_float(text)
 
 
 def _guidance_common_arguments(parser: argparse.ArgumentParser) -> None:
@@ -41,10 +49,15 @@ def _guidance_common_arguments(parser: argparse.ArgumentParser) -> None:
                              "the rotating Earth")
     parser.add_argument("--update-interval", metavar="S", type=positive_float, default=5.0,
                         help="seconds between guidance updates (stored, closed-loop; default 5)")
-    parser.add_argument("--heating-limit", metavar="RATIO", type=finite_float, default=None,
-                        help="closed-loop: hold the peak heating rate under RATIO x the "
-                             "design's peak as the vehicle sees it, less an 8 %% margin (the "
-                             "heat-rate limiter; default: off, the plan alone)")
+    parser.add_argument("--heating-limit", metavar="RATIO|off", type=_heating_limit_arg,
+                        default=None,
+                        help="closed-loop with --model full and lift control: hold the peak "
+                             "heating rate under RATIO x the design's peak as the vehicle sees "
+                             "it, less an 8 %% margin (the heat-rate limiter, from the measured "
+                             "drag); default: on at "
+                             f"{DEFAULT_HEATING_LIMIT:g} with --model full, lift control and "
+                             "the closed loop, 'off' flies the plan alone. The planar report "
+                             "world (--model planar) flies the plan alone and refuses a RATIO")
     parser.add_argument("--nav", choices=("perfect", "errors"), default="perfect",
                         help="perfect (default): the guidance sees the true state and drag; "
                              "errors: entry-state knowledge errors and accelerometer bias and "
@@ -120,13 +133,27 @@ def _bank_control(args: argparse.Namespace):
 def _guidance_law(args: argparse.Namespace):
     from ..guidance import law_from_name
 
-    if args.heating_limit is not None:
+    limit = args.heating_limit
+    if limit is not None and limit != "off":
         if args.law != "closed-loop":
             raise UserError("--heating-limit: only with --law closed-loop")
-        if not 0.5 <= args.heating_limit <= 10.0:
-            raise UserError(f"--heating-limit {args.heating_limit:g}: must be in [0.5, 10]")
+        if not 0.5 <= limit <= 10.0:
+            raise UserError(f"--heating-limit {limit:g}: must be in [0.5, 10]")
+        # the limiter's reference is the design's peak as the vehicle sees it over the
+        # rotating Earth; the planar report world flies the plan alone, the bank channel its
+        # predictor-corrector (which has no limiter)
+        if getattr(args, "model", "planar") != "full":
+            raise UserError("--heating-limit: only with --model full (the planar report world "
+                            "flies the plan alone)")
+        if getattr(args, "control", "lift") != "lift":
+            raise UserError("--heating-limit: only with --control lift (the bank "
+                            "predictor-corrector has no heat-rate limiter)")
+    elif limit is None and args.law == "closed-loop" and getattr(args, "model", "") == "full" \
+            and getattr(args, "control", "lift") == "lift":
+        limit = DEFAULT_HEATING_LIMIT
+    if limit is not None and limit != "off":
         return law_from_name(args.law, update_interval_s=args.update_interval,
-                             heating_limit=args.heating_limit)
+                             heating_limit=limit)
     if args.law == "open-loop":
         return law_from_name("open-loop")
     return law_from_name(args.law, update_interval_s=args.update_interval)

@@ -23,6 +23,16 @@ move its peak).  Its cost is per control evaluation, not per update (~10 microse
 solve).  On 80 dispersed prograde flights (seed 7, navigation errors; the cap 1.1 x 0.92 =
 1.012 x the design's peak) it changed the peak of 52 (max 1.102 -> 1.088 x; the one over 1.1 x,
 1.102 -> 1.034 x) and the dV2 error by 0.03 +- 0.15 m/s (max 0.87; rms 3.17 -> 3.16 m/s).
+(Those figures are of the limiter on the estimator's fit, ``heating_estimate="fit"``.)  The
+default limiter reads the density from the latest measured drag instead
+(``heating_estimate="measured"``): the truth hands it the measurements every
+``heating_measure_interval_s`` (1 s; its segments, not only the 5 s updates), and
+:meth:`EngineClosedLoopGuide._local_density` carries the latest to the current altitude.  The
+fit is a two-term polynomial over the whole pass refreshed at the updates; a density profile
+that steepens within one update (seed 7, sample 227: 0.58 -> 0.85 x between 100 and 95 km)
+outruns it.  Measured, seed 7 with navigation errors, prograde, peak / design's as the vehicle
+sees it, fit -> measured: sample 227 1.136 -> 1.017, 822 1.107 -> 1.041, 1 1.088 -> 1.034,
+890 1.081 -> 1.016 (0.5 s instead of 1 s: 1.017 and 1.041 again, so 1 s).
 """
 
 from __future__ import annotations
@@ -149,7 +159,8 @@ class HeatRateLimiter:
         return float(self._heating.rate(k * rho, V)) * f, rho
 
     def command(self, r: float, V: float, gamma: float, k: float, cl_plan: float) -> float:
-        """C_L: the plan's, or the limiter's when it is larger."""
+        """C_L: the plan's, or the limiter's when it is larger, never above the vehicle's
+        ``C_L_max`` (the plan's own C_L is within the bounds)."""
         qhat, rho = self.heat_rate(r, V, k)
         x = -2.0 * self.H * math.log(self.cap / qhat) / (V * LIMITER_TAU_Q_S)
         if x <= -1.0:

@@ -199,6 +199,17 @@ class ClosedLoop:
     heating_margin : float
         The limiter's cap is ``heating_limit (1 - heating_margin)`` times the design's peak (the
         margin covers the estimate's error: the drag-fitted density and the navigation).
+    heating_estimate : {"measured", "fit"}
+        The limiter's density: ``"measured"`` (default) the latest measured drag, handed over by
+        the truth every ``heating_measure_interval_s`` and carried to the current altitude by a
+        line fitted to the last 2 s of measurements; ``"fit"`` the density estimator's fit,
+        refreshed at the re-plans only (the limiter before session 5: on seed 7 sample 227 the
+        true density rises from 0.58 to 0.85 x between 100 and 95 km within one update and the
+        flight peaks at 1.136 x the design's; measured: 1.017 x, cap 1.012 x).
+    heating_measure_interval_s : float
+        How often the truth hands the drag measurements to the limiter, s (its segments; a
+        vehicle's accelerometers are continuous).  1 s: 0.5 s gave the same peaks on the
+        failing samples (benchmarks/README.md).
     """
 
     update_interval_s: float = 5.0
