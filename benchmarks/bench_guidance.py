@@ -11,6 +11,7 @@ Not a test (the Monte Carlo takes tens of minutes).  Run from the repository:
                                                  [--control bank [--cl-trim 1.0]]
                                                  [--nav errors]
     python benchmarks/bench_guidance.py heating
+    python benchmarks/bench_guidance.py limiter [--samples 227,822,1,890] [--intervals 1,0.5]
 
 * ``update``: every closed-loop guidance update (a warm re-solve of the remaining optimal pass
   from the current state, :class:`~aeroassist.solvers.fast.Replanner`) of ``--flights``
@@ -47,6 +48,11 @@ Not a test (the Monte Carlo takes tens of minutes).  Run from the repository:
   flight's peak in the full rotating truth -- for the inertial design and for the rotating one
   (``design(..., rotating=True)``; its second way: the model's peak times (V_rel/V)^2).
   ``rotating --heating-limit 1.1`` flies the closed loop's heat-rate limiter.
+* ``limiter`` (issue 10, session 5): the heat-rate limiter (``heating_limit=1.1``) on single
+  Monte Carlo samples (seed 7, navigation errors, equatorial prograde, full truth) fed by the
+  estimator's fit (``heating_estimate="fit"``, refreshed at the 5 s updates) and by the latest
+  measured drag handed over every ``--intervals`` seconds: peak / the design's as the vehicle
+  sees it, dV2 error, failed re-plans and the CPU time of each flight.
 
 Wall-clock figures depend on the machine and on what else runs on it; benchmarks/README.md says
 what machine the recorded figures come from.
@@ -404,6 +410,33 @@ def _heating_row(label, p, w, lat, inc, rotating) -> dict:
             "nominal_flight_outcome": f.outcome}
 
 
+def bench_limiter(args) -> dict:
+    """The heat-rate limiter fed by the fit or by the measured drag, on single samples."""
+    d = design(PROBLEM, rotating=True)
+    ref = design_heating(d).peak_relative_w_cm2
+    model = DispersionModel(nav=NavigationModel())
+    laws = [("fit", ClosedLoop(heating_limit=1.1, heating_estimate="fit"))]
+    laws += [(f"measured {dt:g} s", ClosedLoop(heating_limit=1.1,
+                                               heating_measure_interval_s=dt))
+             for dt in (float(x) for x in args.intervals.split(","))]
+    print("| sample | limiter | peak / design | dV2 error (m/s) | failed re-plans | CPU (s) |")
+    print("|---|---|---|---|---|---|")
+    out = {}
+    for i in (int(x) for x in args.samples.split(",")):
+        disp = model.sample_index(7, i)
+        for name, law in laws:
+            started = time.process_time()
+            f = fly(d, law, disp, settings=TruthSettings(model="full"))
+            cpu = time.process_time() - started
+            out[f"{i} {name}"] = {"peak_ratio": f.peak_qdot_w_cm2 / ref, "outcome": f.outcome,
+                                  "dv2_error_m_s": 1e3 * f.delta_v2_error_km_s,
+                                  "failed_updates": f.failed_updates, "cpu_s": cpu}
+            print(f"| {i} | {name} | {f.peak_qdot_w_cm2 / ref:.4f} ({f.outcome}) | "
+                  f"{1e3 * f.delta_v2_error_km_s:+.2f} | {f.failed_updates} of "
+                  f"{f.update_count} | {cpu:.2f} |", flush=True)
+    return out
+
+
 def _ci(d, scale=1.0):
     lo, hi = d["ci95"]
     return f"[{lo * scale:.4f}, {hi * scale:.4f}]"
@@ -441,12 +474,18 @@ def main(argv=None) -> int:
     ro.add_argument("--heating-limit", type=float, default=None,
                     help="the closed loop's heat-rate limiter (ClosedLoop(heating_limit=...))")
     he = sub.add_parser("heating", help="the design's peak heating in the Earth-relative flow")
-    for p in (u, m, st, b, t, ro, he):
+    li = sub.add_parser("limiter", help="the heat-rate limiter: fit-fed or measured drag")
+    li.add_argument("--samples", default="227,822,1,890",
+                    help="Monte Carlo sample indices of seed 7 (comma-separated)")
+    li.add_argument("--intervals", default="1,0.5",
+                    help="measurement hand-over intervals of the measured-drag limiter, s")
+    for p in (u, m, st, b, t, ro, he, li):
         p.add_argument("--json", metavar="FILE", default=None, help="also write the figures")
     args = ap.parse_args(argv)
     result = {"update": bench_update, "montecarlo": bench_montecarlo, "stored": bench_stored,
               "between": bench_between, "throughput": bench_throughput,
-              "rotating": bench_rotating, "heating": bench_heating}[args.what](args)
+              "rotating": bench_rotating, "heating": bench_heating,
+              "limiter": bench_limiter}[args.what](args)
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1, default=float) + "\n")
     return 0

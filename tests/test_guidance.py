@@ -327,9 +327,9 @@ def test_heat_rate_limiter_holds_a_dispersed_flight_under_the_limit(report_probl
     """Issue 10: a dispersed flight (seed 7, sample 16, navigation errors, equatorial
     prograde) whose unlimited closed loop peaks over 1.1 x the design's peak as the vehicle sees
     it (measured 1.102 x) flies under it with ``heating_limit=1.1`` (measured 0.981 x with the
-    measured-drag limiter, 1.036 x with the old fit-fed one; cap 1.1 x 0.92), to the same exit.  The peaks are measured two ways: the flight's own figure
-    and (29) recomputed here from the trajectory with the truth's atmosphere and the
-    Earth-relative speed."""
+    measured-drag limiter, 1.036 x with the old fit-fed one; cap 1.1 x 0.92), to the same
+    exit.  The peaks are measured two ways: the flight's own figure and (29) recomputed here
+    from the trajectory with the truth's atmosphere and the Earth-relative speed."""
     from aeroassist.guidance.navigation import NavigationModel
 
     d = design(report_problem, rotating=True)
