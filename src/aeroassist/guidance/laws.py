@@ -199,6 +199,17 @@ class ClosedLoop:
     heating_margin : float
         The limiter's cap is ``heating_limit (1 - heating_margin)`` times the design's peak (the
         margin covers the estimate's error: the drag-fitted density and the navigation).
+    heating_estimate : {"measured", "fit"}
+        The limiter's density: ``"measured"`` (default) the latest measured drag, handed over by
+        the truth every ``heating_measure_interval_s`` and carried to the current altitude by a
+        line fitted to the last 2 s of measurements; ``"fit"`` the density estimator's fit,
+        refreshed at the re-plans only (the limiter before session 5: on seed 7 sample 227 the
+        true density rises from 0.58 to 0.85 x between 100 and 95 km within one update and the
+        flight peaks at 1.136 x the design's; measured: 1.017 x, cap 1.012 x).
+    heating_measure_interval_s : float
+        How often the truth hands the drag measurements to the limiter, s (its segments; a
+        vehicle's accelerometers are continuous).  1 s: 0.5 s gave the same peaks on the
+        failing samples (benchmarks/README.md).
     """
 
     update_interval_s: float = 5.0
@@ -212,6 +223,8 @@ class ClosedLoop:
     replanner: str = "engine"
     heating_limit: float | None = None
     heating_margin: float = 0.08
+    heating_estimate: str = "measured"
+    heating_measure_interval_s: float = 1.0
     name: ClassVar[str] = "closed-loop"
 
     def __post_init__(self) -> None:
@@ -235,6 +248,12 @@ class ClosedLoop:
                 raise ValueError("heating_limit: only with replanner='engine'")
         if not 0.0 <= self.heating_margin < 0.5:
             raise ValueError(f"heating_margin = {self.heating_margin!r}: must be in [0, 0.5)")
+        if self.heating_estimate not in ("measured", "fit"):
+            raise ValueError(f"heating_estimate = {self.heating_estimate!r}: must be "
+                             f"'measured' or 'fit'")
+        if not 0.05 <= self.heating_measure_interval_s <= 60.0:
+            raise ValueError(f"heating_measure_interval_s = {self.heating_measure_interval_s!r}:"
+                             f" must be in [0.05, 60] s")
 
     def guide(self, ctx: GuidanceContext) -> Guide:
         """The guide of one flight (re-planning from the current state)."""
@@ -253,7 +272,10 @@ class ClosedLoop:
                "max_iter": self.max_iter, "homotopy_budget": self.homotopy_budget,
                "replanner": self.replanner}
         if self.heating_limit is not None:  # (absent: the stores made before it still match)
-            out.update(heating_limit=self.heating_limit, heating_margin=self.heating_margin)
+            out.update(heating_limit=self.heating_limit, heating_margin=self.heating_margin,
+                       heating_estimate=self.heating_estimate)
+            if self.heating_estimate == "measured":
+                out["heating_measure_interval_s"] = self.heating_measure_interval_s
         return out
 
 
