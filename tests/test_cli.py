@@ -235,3 +235,15 @@ def test_long_solves_show_a_spinner_on_a_terminal_only():
             pass
     assert "solving (auto)" in term.getvalue()
     assert pipe.getvalue() == "" and quiet.getvalue() == ""
+
+
+@pytest.mark.parametrize("command", ["guide", "montecarlo"])
+def test_the_guidance_commands_fly_the_closed_loop_without_a_law(capsys, command):
+    """Issue 10's check is `aeroassist montecarlo --model full --samples 40 ...` with no --law:
+    the closed loop is the default law, an unknown law is refused."""
+    parser = build_parser(only=command)
+    more = ["--samples", "40"] if command == "montecarlo" else []
+    assert parser.parse_args([command, "--model", "full", *more]).law == "closed-loop"
+    assert parser.parse_args([command, "--law", "open-loop", *more]).law == "open-loop"
+    code, out, err = run(capsys, command, "--law", "bang-bang", *more)
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1 and "--law" in err

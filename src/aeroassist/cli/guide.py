@@ -39,11 +39,11 @@ def _heating_limit_arg(text: str):
 
 def _guidance_common_arguments(parser: argparse.ArgumentParser) -> None:
     add_config_option(parser)
-    parser.add_argument("--law", choices=GUIDANCE_LAWS, required=True,
-                        help="open-loop: the nominal optimal C_L(e); stored: a table of optima "
-                             "over the density bias, interpolated at the bias estimated from the "
-                             "measured drag; closed-loop: re-solve the remaining optimal pass "
-                             "every --update-interval seconds from the current state")
+    parser.add_argument("--law", choices=GUIDANCE_LAWS, default="closed-loop",
+                        help="closed-loop (default): re-solve the remaining optimal pass every "
+                             "--update-interval seconds from the current state; open-loop: the "
+                             "nominal optimal C_L(e); stored: a table of optima over the density "
+                             "bias, interpolated at the bias estimated from the measured drag")
     parser.add_argument("--model", choices=("planar", "full"), default="planar",
                         help="truth equations: planar (7)-(9) (default) or full (1)-(6) over "
                              "the rotating Earth")
