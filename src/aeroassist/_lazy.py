@@ -7,7 +7,7 @@ from __future__ import annotations
 import importlib
 import types
 
-__all__ = ["lazy_module"]
+__all__ = ["lazy_exports", "lazy_module"]
 
 
 class _LazyModule(types.ModuleType):
@@ -28,3 +28,22 @@ class _LazyModule(types.ModuleType):
 def lazy_module(name: str) -> types.ModuleType:
     """A stand-in for module ``name`` that imports it when first used."""
     return _LazyModule(name)
+
+
+def lazy_exports(package: str, names: dict[str, str], public: list[str]):
+    """``(__getattr__, __dir__)`` for a package whose public ``names`` (name -> submodule) are
+    imported on first use (PEP 562): importing one submodule does not import them all."""
+    namespace = importlib.import_module(package).__dict__
+
+    def __getattr__(name: str):
+        module = names.get(name)
+        if module is None:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        value = getattr(importlib.import_module(f".{module}", package), name)
+        namespace[name] = value
+        return value
+
+    def __dir__() -> list[str]:
+        return sorted(set(namespace) | set(public))
+
+    return __getattr__, __dir__
