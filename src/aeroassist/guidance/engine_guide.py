@@ -43,6 +43,7 @@ import time
 
 import numpy as np
 
+from .._cache import BoundedCache
 from ..models.atmosphere import PerturbedAtmosphere
 from ..solvers.engine import Engine, point_function, replan_engine, solve_engine
 from .estimation import DensityEstimator
@@ -56,8 +57,8 @@ DESIGN_OPTS = Engine(mesh_tol=1e-5, intervals=10)
 #: 40-interval first mesh.
 FALLBACK_OPTS = Engine(mesh_tol=1e-5, intervals=40)
 
-_DESIGNS: dict = {}
-_LIMITERS: dict = {}
+_DESIGNS = BoundedCache()
+_LIMITERS = BoundedCache()
 
 #: The heat-rate limiter's time constants (s): of the heating rate's approach to the cap
 #: (:class:`HeatRateLimiter`) and of the flight-path angle's to the limiter's floor.
@@ -72,20 +73,20 @@ LIMITER_WINDOW_POINTS = 64
 def engine_design(design):
     """The design pass as an engine Solution (cached per design in this process): the engine
     started from the design's own samples (no automatic guess), unverified."""
-    sol = _DESIGNS.get(design.fingerprint)
-    if sol is None:
-        if len(_DESIGNS) > 8:
-            _DESIGNS.clear()
-        sol = solve_engine(design.plan_problem, design, opts=DESIGN_OPTS, verify=False, throw=False)
-        if not sol.success:
-            # the 10-interval first mesh is too coarse for some designs (measured: the bank
-            # channel's plan with C_L in [-0.9, 0.9] fails on it and converges from 40)
-            sol = solve_engine(design.plan_problem, design, opts=FALLBACK_OPTS, verify=False,
-                               throw=False)
-        if not sol.success:
-            raise RuntimeError(f"closed loop (engine): the design pass did not converge on the "
-                               f"engine ({sol.message})")
-        _DESIGNS[design.fingerprint] = sol
+    return _DESIGNS.get(design.fingerprint, lambda: _solve_design(design))
+
+
+def _solve_design(design):
+    """:func:`engine_design`'s solve (not cached)."""
+    sol = solve_engine(design.plan_problem, design, opts=DESIGN_OPTS, verify=False, throw=False)
+    if not sol.success:
+        # the 10-interval first mesh is too coarse for some designs (measured: the bank
+        # channel's plan with C_L in [-0.9, 0.9] fails on it and converges from 40)
+        sol = solve_engine(design.plan_problem, design, opts=FALLBACK_OPTS, verify=False,
+                           throw=False)
+    if not sol.success:
+        raise RuntimeError(f"closed loop (engine): the design pass did not converge on the "
+                           f"engine ({sol.message})")
     return sol
 
 
@@ -188,16 +189,13 @@ def _lerp(values: list, x: float) -> float:
 def heat_rate_limiter(design, limit: float, margin: float) -> HeatRateLimiter:
     """The cached :class:`HeatRateLimiter` of a design, cap ``limit (1 - margin)`` times its
     peak as the vehicle sees it."""
-    key = (design.fingerprint, limit, margin)
-    lim = _LIMITERS.get(key)
-    if lim is None:
-        if len(_LIMITERS) > 8:
-            _LIMITERS.clear()
+    def build() -> HeatRateLimiter:
         from .truth import design_heating
 
         ref = design_heating(design).peak_relative_w_cm2
-        lim = _LIMITERS[key] = HeatRateLimiter(design, limit * (1.0 - margin) * ref)
-    return lim
+        return HeatRateLimiter(design, limit * (1.0 - margin) * ref)
+
+    return _LIMITERS.get((design.fingerprint, limit, margin), build)
 
 
 class EngineClosedLoopGuide(Guide):

@@ -56,6 +56,7 @@ from typing import ClassVar
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from .._cache import BoundedCache
 from ..dynamics.time_domain import EnergySchedule
 from ..solvers.fast import Replanner
 from ..solvers.verification import CostateTrajectory
@@ -332,18 +333,12 @@ class GuidanceContext:
             self.table_splines = [CubicSpline(t.e, t.C_L[j]) for j in range(t.biases.size)]
 
 
-_CONTEXTS: dict = {}
+_CONTEXTS = BoundedCache()
 
 
 def context(design: GuidanceDesign, law) -> GuidanceContext:
     """The cached :class:`GuidanceContext` of (design, law) in this process."""
-    key = (design.fingerprint, law)
-    ctx = _CONTEXTS.get(key)
-    if ctx is None:
-        if len(_CONTEXTS) > 8:
-            _CONTEXTS.clear()
-        ctx = _CONTEXTS[key] = GuidanceContext(design, law)
-    return ctx
+    return _CONTEXTS.get((design.fingerprint, law), lambda: GuidanceContext(design, law))
 
 
 # -- guides ---------------------------------------------------------------------------------------

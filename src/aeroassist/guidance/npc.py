@@ -73,6 +73,7 @@ from types import SimpleNamespace
 import casadi as ca
 import numpy as np
 
+from .._cache import BoundedCache
 from .._validate import in_range
 from ..dynamics.time_domain import planar_rates
 from ..orbits import apoapsis_radius, circularization_impulse
@@ -379,19 +380,14 @@ class Predictor:
                 "delta_v2": dv2}
 
 
-_PREDICTORS: dict = {}
+_PREDICTORS = BoundedCache()
 
 
 def predictor(problem, bank, terms: int) -> Predictor:
     """The cached :class:`Predictor` of (plan problem, bank control, density terms)."""
     key = (problem, bank.C_L_trim, bank.max_rate_deg_s, bank.max_accel_deg_s2, bank.tau_s,
            int(terms))
-    p = _PREDICTORS.get(key)
-    if p is None:
-        if len(_PREDICTORS) > 8:
-            _PREDICTORS.clear()
-        p = _PREDICTORS[key] = Predictor(problem, bank, terms)
-    return p
+    return _PREDICTORS.get(key, lambda: Predictor(problem, bank, terms))
 
 
 @dataclass(frozen=True, slots=True)
