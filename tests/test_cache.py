@@ -1,26 +1,27 @@
-"""The guidance modules' per-process cache (aeroassist._cache.BoundedCache)."""
+"""The cache folder follows AEROASSIST_CACHE at each use, and each test session has its own."""
 
-from aeroassist._cache import BoundedCache
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+from aeroassist.solvers.fast import CACHE_DIR
 
 
-def test_an_object_is_built_once_and_the_cache_empties_past_its_size():
-    built = []
+def test_cache_dir_is_read_at_use_not_at_import(monkeypatch, tmp_path):
+    monkeypatch.setenv("AEROASSIST_CACHE", str(tmp_path / "a"))
+    assert CACHE_DIR / "x.so" == tmp_path / "a" / "x.so"
+    CACHE_DIR.mkdir(parents=True, exist_ok=True)
+    assert (tmp_path / "a").is_dir()
+    monkeypatch.setenv("AEROASSIST_CACHE", str(tmp_path / "b"))
+    assert os.fspath(CACHE_DIR) == str(tmp_path / "b")
+    monkeypatch.delenv("AEROASSIST_CACHE")
+    assert CACHE_DIR / "x" == Path(tempfile.gettempdir()) / "aeroassist-cache" / "x"
 
-    def build(key):
-        def make():
-            built.append(key)
-            return [key]
 
-        return make
-
-    cache = BoundedCache(size=2)
-    first = cache.get("a", build("a"))
-    assert cache.get("a", build("a")) is first and built == ["a"]
-    for key in "bc":
-        cache.get(key, build(key))
-    assert len(cache) == 3 and built == ["a", "b", "c"]
-    cache.get("d", build("d"))  # more than `size` held: emptied, then "d" kept
-    assert len(cache) == 1 and cache.get("d", build("d")) == ["d"] and built[-1] == "d"
-    assert cache.get("a", build("a")) is not first and built[-1] == "a"
-    cache.clear()
-    assert len(cache) == 0
+def test_the_session_cache_is_fresh_and_private(tmp_path_factory):
+    """conftest's session fixture: a folder of this session's own, not a shared cache."""
+    here = Path(os.environ["AEROASSIST_CACHE"])
+    assert here != Path(tempfile.gettempdir()) / "aeroassist-cache"
+    assert tmp_path_factory.getbasetemp() in here.parents
