@@ -125,12 +125,9 @@ def test_residual_jacobian_equals_finite_differences(report_pair):
     assert np.all(A_fd[np.abs(np.subtract.outer(np.arange(n), np.arange(n))) > kl] == 0.0)
 
 
-def test_compiled_band_and_lu_equal_numpy_and_lapack(report_pair):
-    """The Newton system of the compiled kernel (solvers/_band.py) against _Mesh.residual,
-    _Mesh.band and LAPACK's dgbtrf/dgbtrs (the path without a compiler), off the solution,
-    both exit modes."""
-    from scipy.linalg import lapack
-
+def _kernel_off_the_solution(report_pair):
+    """(compiled kernel, mesh, nodes 1 % off the engine's solution, their raw point values,
+    targets) of the report case; skips without a C compiler."""
     from aeroassist.solvers import _band
 
     kern = _band.kernel()
@@ -140,10 +137,18 @@ def test_compiled_band_and_lu_equal_numpy_and_lapack(report_pair):
     g = en.extra["engine"]
     mesh = E._Mesh(g["mesh"], Radau(5))
     W = g["W"] * (1.0 + 0.01 * np.sin(np.arange(g["W"].size)).reshape(g["W"].shape))
-    fn = E.point_function(en.problem)
-    raw = fn.raw(mesh.s, W, g["P"])
+    raw = E.point_function(en.problem).raw(mesh.s, W, g["P"])
+    return kern, mesh, W, raw, E._targets(en.problem, g["D"])
+
+
+def test_compiled_band_and_lu_equal_numpy_and_lapack(report_pair):
+    """The Newton system of the compiled kernel (solvers/_band.py) against _Mesh.residual,
+    _Mesh.band and LAPACK's dgbtrf/dgbtrs (the path without a compiler), off the solution,
+    both exit modes."""
+    from scipy.linalg import lapack
+
+    kern, mesh, W, raw, (ts, te) = _kernel_off_the_solution(report_pair)
     Jf = raw[4:20].reshape(4, 4, mesh.s.size, order="F")
-    ts, te = E._targets(en.problem, g["D"])
     b = -mesh.residual(W, raw[:4], ts, te)  # the Newton step's right-hand side
     for exit_w in (None, np.array([3.0e4, 2.0e5])):
         r = kern.residual(mesh.N, mesh.d, mesh.h, mesh.A, W, raw, ts, te, exit_w)
@@ -169,17 +174,7 @@ def test_condensed_factorisation_solves_the_same_system_as_the_band_lu(report_pa
     """The engine's default factorisation (interior nodes eliminated per interval, then a band
     in the mesh points: _band.Kernel.condensed) against the band LU of the whole matrix,
     off the solution, both exit modes."""
-    from aeroassist.solvers import _band
-
-    kern = _band.kernel()
-    if kern is None:
-        pytest.skip("no C compiler: the engine uses LAPACK")
-    _, en = report_pair
-    g = en.extra["engine"]
-    mesh = E._Mesh(g["mesh"], Radau(5))
-    W = g["W"] * (1.0 + 0.01 * np.sin(np.arange(g["W"].size)).reshape(g["W"].shape))
-    raw = E.point_function(en.problem).raw(mesh.s, W, g["P"])
-    ts, te = E._targets(en.problem, g["D"])
+    kern, mesh, W, raw, (ts, te) = _kernel_off_the_solution(report_pair)
     for exit_w in (None, np.array([3.0e4, 2.0e5])):
         b = -kern.residual(mesh.N, mesh.d, mesh.h, mesh.A, W, raw, ts, te, exit_w)
         ab = np.empty((mesh.ld, mesh.n), order="F")

@@ -150,10 +150,13 @@ int aa_gbtrf(int n, int kl, int ku, int ld, double *ab, int *piv) {
   return info;
 }
 
-/* Solve with the factors of aa_gbtrf (dgbtrs, no transpose), in place. */
-void aa_gbtrs(int n, int kl, int ku, int ld, const double *ab, const int *piv, double *x) {
-  const int kv = kl + ku;
-  for (int j = 0; j < n - 1; ++j) {
+/* The pivoted forward substitution of a unit lower factor, in place on x: steps j = 0..steps-1
+ * swap x[j] with x[piv[j]], then x[j + i] -= L(j + i, j) x[j] for i = 1..min(kl, n - 1 - j),
+ * where L(j + i, j) = a[j col + i row] (the band factors: a = ab + kl + ku, col = ld, row = 1;
+ * an interval's dense row-major factors: a = L, col = nc + 1, row = nc). */
+static void aa_lower(int steps, int n, int kl, const int *piv, const double *a, long col,
+                     long row, double *x) {
+  for (int j = 0; j < steps; ++j) {
     int lm = kl < n - 1 - j ? kl : n - 1 - j;
     int l = piv[j];
     if (l != j) {
@@ -163,8 +166,14 @@ void aa_gbtrs(int n, int kl, int ku, int ld, const double *ab, const int *piv, d
     }
     double xj = x[j];
     if (xj != 0.0)
-      for (int i = 1; i <= lm; ++i) x[j + i] -= ab[kv + i + (long)j * ld] * xj;
+      for (int i = 1; i <= lm; ++i) x[j + i] -= a[j * col + i * row] * xj;
   }
+}
+
+/* Solve with the factors of aa_gbtrf (dgbtrs, no transpose), in place. */
+void aa_gbtrs(int n, int kl, int ku, int ld, const double *ab, const int *piv, double *x) {
+  const int kv = kl + ku;
+  aa_lower(n - 1, n, kl, piv, ab + kv, ld, 1, x);
   for (int j = n - 1; j >= 0; --j) {
     if (x[j] != 0.0) {
       x[j] /= ab[kv + (long)j * ld];
@@ -279,17 +288,7 @@ void aa_csolve(int N, int d, const double *loc, const int *lpiv, const double *a
     const int *pv = lpiv + (long)k * ni;
     double *v = work + (long)k * nr;
     memcpy(v, b + 2 + 4L * k * d, sizeof(double) * nr);
-    for (int q = 0; q < ni; ++q) {
-      int p = pv[q];
-      if (p != q) {
-        double t = v[q];
-        v[q] = v[p];
-        v[p] = t;
-      }
-      double vq = v[q];
-      if (vq != 0.0)
-        for (int r = q + 1; r < nr; ++r) v[r] -= L[r * nc + q] * vq;
-    }
+    aa_lower(ni, nr, nr, pv, L, nc + 1, nc, v);
     for (int i = 0; i < 4; ++i) y[2 + 4 * k + i] = v[ni + i];
   }
   aa_gbtrs(nn, 5, 5, 16, abc, cpiv, y);

@@ -887,6 +887,13 @@ _BASES: dict = {}
 TAPER = 1e-9
 
 
+def _chord_newton(mesh, fn, W, P, t_start, t_end, opts):
+    """:func:`_newton` as a solve's first mesh and its mesh passes run it: the options'
+    tolerance and iteration limit, the chord step, the last factorisation kept."""
+    return _newton(mesh, fn, W, P, t_start, t_end, tol=opts.tol, max_iter=opts.max_iter,
+                   chord=CHORD, keep=CHORD)
+
+
 def _homotopy(mesh, fn, W, P0, P1, ends0, ends1, opts, budget=40, exit_w=None):
     """Follow the parameters from ``P0`` (where ``W`` solves) to ``P1``: adaptive steps."""
     lam, step, nit, steps = 0.0, 0.5, 0, 0
@@ -961,18 +968,7 @@ def solve_engine(
     P = parameters(problem, D)
     t_start, t_end = _targets(problem, D)
     nit_total, passes, hom_steps = 0, 0, 0
-    W, status, detail, nit, rmax = _newton(
-        mesh,
-        fn,
-        W,
-        P,
-        t_start,
-        t_end,
-        tol=opts.tol,
-        max_iter=opts.max_iter,
-        chord=CHORD,
-        keep=CHORD,
-    )
+    W, status, detail, nit, rmax = _chord_newton(mesh, fn, W, P, t_start, t_end, opts)
     nit_total += nit
     retries = 0
     while (
@@ -1237,18 +1233,7 @@ def _resolve(mesh, new_b, W, fn, P, t_start, t_end, opts, radau):
     """Re-solve on a new mesh from the old polynomials (warm)."""
     new = _mesh(np.asarray(new_b, float), radau)
     W_new = mesh.evaluate(W, new.s)
-    W_new, status, detail, nit, rmax = _newton(
-        new,
-        fn,
-        W_new,
-        P,
-        t_start,
-        t_end,
-        tol=opts.tol,
-        max_iter=opts.max_iter,
-        chord=CHORD,
-        keep=CHORD,
-    )
+    W_new, status, detail, nit, rmax = _chord_newton(new, fn, W_new, P, t_start, t_end, opts)
     return W_new, new, status, detail, nit, rmax
 
 
